@@ -1,0 +1,50 @@
+"""flexjoint: fuzzy cascaded PD control of under-actuated flexible-joint manipulators.
+
+Importing the package registers the Gymnasium environment
+``flexjoint/FlexibleJoint-v0`` and nothing more.
+"""
+
+from __future__ import annotations
+
+from .controllers import (
+    CONTROLLERS,
+    GAIN_FIELDS,
+    ControlOutput,
+    ControllerSpec,
+    FLRBounds,
+    control,
+    load_gains,
+    paper_preset,
+)
+from .disturbances import Disturbance
+from .errors import ConfigError, FlexjointError, ParameterError, StudyError
+from .plant import PlantParams, dynamics
+from .references import Reference
+from .simulate import BatchResult, SimConfig, Trajectory, simulate, simulate_batch
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CONTROLLERS",
+    "GAIN_FIELDS",
+    "BatchResult",
+    "ConfigError",
+    "ControlOutput",
+    "ControllerSpec",
+    "Disturbance",
+    "FLRBounds",
+    "FlexjointError",
+    "ParameterError",
+    "PlantParams",
+    "Reference",
+    "SimConfig",
+    "StudyError",
+    "Trajectory",
+    "__version__",
+    "control",
+    "dynamics",
+    "load_gains",
+    "paper_preset",
+    "simulate",
+    "simulate_batch",
+]

@@ -1,0 +1,49 @@
+"""Small validation helpers shared by the parameter dataclasses (internal)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from .errors import ConfigError, ParameterError
+
+
+def as_real(name: str, value: Any) -> float:
+    """Return ``value`` as a finite float or raise :class:`ParameterError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            import numpy as np
+
+            if isinstance(value, np.generic) and np.issubdtype(type(value), np.number):
+                value = float(value)
+            else:
+                raise TypeError
+        except TypeError:
+            raise ParameterError(
+                f"{name} must be a number, got {type(value).__name__} {value!r}"
+            ) from None
+    out = float(value)
+    if not math.isfinite(out):
+        raise ParameterError(f"{name} must be finite, got {out!r}")
+    return out
+
+
+def positive(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a finite float that is > 0 (or >= 0 with ``allow_zero``)."""
+    out = as_real(name, value)
+    if out < 0 or (out == 0 and not allow_zero):
+        need = "non-negative" if allow_zero else "positive"
+        raise ParameterError(f"{name} must be {need}, got {out!r}")
+    return out
+
+
+def check_keys(where: str, data: Mapping[str, Any], allowed: Iterable[str]) -> None:
+    """Raise :class:`ConfigError` naming any key of ``data`` not in ``allowed``."""
+    allowed_set = set(allowed)
+    unknown = sorted(set(data) - allowed_set)
+    if unknown:
+        raise ConfigError(
+            f"unknown key(s) {', '.join(map(repr, unknown))} in {where}; "
+            f"allowed: {', '.join(sorted(allowed_set))}"
+        )

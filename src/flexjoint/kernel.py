@@ -1,0 +1,215 @@
+"""The compiled simulation kernel (SPEC.md §2), batched over episodes.
+
+One episode: ``n_control`` control steps of ``steps_per_control`` integration steps
+of size ``dt``. At ``t_n = n Tc`` the cost sample ``|e1(t_n)|`` is taken, the control
+law runs on ``x(t_n)`` and the reference at ``t_n``, and its torque is held (ZOH) for
+the next ``steps_per_control`` steps. Forward Euler updates every component from the
+old state: ``x[j+1] = x[j] + dt f(x[j], u, d[j])``; RK4 is offered as an option.
+
+An episode stops at the first integration step whose state is non-finite or exceeds
+``limit`` in magnitude; it is then marked diverged with cost ``+inf``.
+
+Everything here calls :func:`flexjoint.plant.plant_rhs` and
+:func:`flexjoint.controllers.control_law`: no formula is repeated. The same
+:func:`integrate` serves the per-step API used by the Gymnasium environment.
+
+Packed inputs: ``ref = [kind, A, a, b]`` (:class:`flexjoint.references.Reference`),
+``dist = [kind, A1, A2, per_control, a, b]`` (:class:`flexjoint.disturbances.Disturbance`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import prange
+from numpy.typing import NDArray
+
+from ._rng import STATE_SIZE, philox_double, philox_init
+from .controllers import control_law
+from .plant import plant_rhs
+from .references import reference_value
+
+__all__ = ["INTEGRATORS", "N_CONTROL_SIGNALS", "integrate", "run_batch", "run_batch_serial"]
+
+#: Integrators, in kernel order.
+INTEGRATORS: tuple[str, ...] = ("euler", "rk4")
+#: Columns of the per-control-step record: x1d, x1d_dot, e1, x3d, u, dkp1, dkd1, dkp2, dkd2.
+CONTROL_SIGNALS: tuple[str, ...] = (
+    "x1d", "x1d_dot", "e1", "x3d", "u", "dkp1", "dkd1", "dkp2", "dkd2",
+)
+N_CONTROL_SIGNALS = len(CONTROL_SIGNALS)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _step(
+    x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
+    p: NDArray[np.float64], dt: float, integrator: int,
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    """One integration step of size ``dt`` with ``u, d`` held."""
+    f1, f2, f3, f4 = plant_rhs(x1, x2, x3, x4, u, d1, d2, p)
+    if integrator == 0:
+        return x1 + dt * f1, x2 + dt * f2, x3 + dt * f3, x4 + dt * f4
+    h = 0.5 * dt
+    g1, g2, g3, g4 = plant_rhs(x1 + h * f1, x2 + h * f2, x3 + h * f3, x4 + h * f4, u, d1, d2, p)
+    k1, k2, k3, k4 = plant_rhs(x1 + h * g1, x2 + h * g2, x3 + h * g3, x4 + h * g4, u, d1, d2, p)
+    m1, m2, m3, m4 = plant_rhs(x1 + dt * k1, x2 + dt * k2, x3 + dt * k3, x4 + dt * k4, u, d1, d2, p)
+    s = dt / 6.0
+    return (
+        x1 + s * (f1 + 2.0 * g1 + 2.0 * k1 + m1),
+        x2 + s * (f2 + 2.0 * g2 + 2.0 * k2 + m2),
+        x3 + s * (f3 + 2.0 * g3 + 2.0 * k3 + m3),
+        x4 + s * (f4 + 2.0 * g4 + 2.0 * k4 + m4),
+    )
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bad(x1: float, x2: float, x3: float, x4: float, limit: float) -> bool:  # pragma: no cover
+    # NaN fails every comparison, so "not (|x| <= limit)" catches NaN and inf too.
+    return not (abs(x1) <= limit and abs(x2) <= limit and abs(x3) <= limit and abs(x4) <= limit)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _deterministic_disturbance(t: float, dist: NDArray[np.float64]) -> tuple[float, float]:  # pragma: no cover
+    kind = int(dist[0])
+    if kind == 2:  # step
+        if t >= dist[4]:
+            return dist[1], dist[2]
+        return 0.0, 0.0
+    if kind == 3:  # sine
+        s = math.sin(2.0 * math.pi * dist[4] * t + dist[5])
+        return dist[1] * s, dist[2] * s
+    if kind == 4:  # pulse
+        if dist[4] <= t < dist[4] + dist[5]:
+            return dist[1], dist[2]
+        return 0.0, 0.0
+    return 0.0, 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def integrate(
+    x: NDArray[np.float64], u: float, d: NDArray[np.float64], p: NDArray[np.float64],
+    dt: float, integrator: int, limit: float,
+) -> bool:  # pragma: no cover - compiled
+    """Advance ``x`` in place over ``len(d)`` steps with torque ``u`` held (per-step API).
+
+    Parameters
+    ----------
+    x : ndarray, shape (4,)
+        State, overwritten with the new state.
+    u : float
+        Torque held over the steps, N·m.
+    d : ndarray, shape (steps, 2)
+        Disturbance ``(d1, d2)`` of each step, rad/s².
+    p : ndarray, shape (7,)
+        Packed plant parameters.
+    dt : float
+        Integration step, s.
+    integrator : int
+        Index into :data:`INTEGRATORS`.
+    limit : float
+        Divergence threshold on ``|x_i|``.
+
+    Returns
+    -------
+    bool
+        True if the state diverged (``x`` then holds the last valid state).
+    """
+    x1, x2, x3, x4 = x[0], x[1], x[2], x[3]
+    for j in range(d.shape[0]):
+        y1, y2, y3, y4 = _step(x1, x2, x3, x4, u, d[j, 0], d[j, 1], p, dt, integrator)
+        if _bad(y1, y2, y3, y4, limit):
+            x[0], x[1], x[2], x[3] = x1, x2, x3, x4
+            return True
+        x1, x2, x3, x4 = y1, y2, y3, y4
+    x[0], x[1], x[2], x[3] = x1, x2, x3, x4
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _episode(
+    mode: int, gains: NDArray[np.float64], p: NDArray[np.float64], dom: NDArray[np.float64],
+    x0: NDArray[np.float64], seed: np.uint64, ref: NDArray[np.float64], dist: NDArray[np.float64],
+    dt: float, spc: int, n_control: int, integrator: int, limit: float,
+    record: bool, rec_x: NDArray[np.float64], rec_c: NDArray[np.float64], rec_d: NDArray[np.float64],
+    final: NDArray[np.float64],
+) -> tuple[float, bool, int, int]:  # pragma: no cover - compiled
+    """Run one episode; return ``(cost, diverged, n_control_done, n_states)``."""
+    rng = np.empty(STATE_SIZE, dtype=np.uint64)
+    kind = int(dist[0])
+    uniform = kind == 1
+    per_control = dist[3] != 0.0
+    if uniform:
+        philox_init(rng, seed)
+    a1, a2 = dist[1], dist[2]
+    w1, w2 = a1 - (-a1), a2 - (-a2)
+    tc = spc * dt
+    x1, x2, x3, x4 = x0[0], x0[1], x0[2], x0[3]
+    if record:
+        rec_x[0, 0], rec_x[0, 1], rec_x[0, 2], rec_x[0, 3] = x1, x2, x3, x4
+    cost = 0.0
+    d1 = 0.0
+    d2 = 0.0
+    j = 0
+    for n in range(n_control):
+        t = n * tc
+        x1d, x1d_dot = reference_value(t, ref)
+        e1 = x1d - x1
+        cost += abs(e1)
+        u, x3d, dkp1, dkd1, dkp2, dkd2 = control_law(
+            mode, x1, x2, x3, x4, x1d, x1d_dot, gains, p, dom
+        )
+        if record:
+            rec_c[n, 0], rec_c[n, 1], rec_c[n, 2], rec_c[n, 3] = x1d, x1d_dot, e1, x3d
+            rec_c[n, 4], rec_c[n, 5], rec_c[n, 6] = u, dkp1, dkd1
+            rec_c[n, 7], rec_c[n, 8] = dkp2, dkd2
+        if uniform and per_control:
+            d1 = -a1 + w1 * philox_double(rng)
+            d2 = -a2 + w2 * philox_double(rng)
+        for _ in range(spc):
+            if uniform:
+                if not per_control:
+                    d1 = -a1 + w1 * philox_double(rng)
+                    d2 = -a2 + w2 * philox_double(rng)
+            elif kind != 0:
+                d1, d2 = _deterministic_disturbance(j * dt, dist)
+            y1, y2, y3, y4 = _step(x1, x2, x3, x4, u, d1, d2, p, dt, integrator)
+            if record:
+                rec_d[j, 0], rec_d[j, 1] = d1, d2
+            if _bad(y1, y2, y3, y4, limit) or not math.isfinite(u):
+                final[0], final[1], final[2], final[3] = x1, x2, x3, x4
+                return math.inf, True, n + 1, j + 1
+            x1, x2, x3, x4 = y1, y2, y3, y4
+            j += 1
+            if record:
+                rec_x[j, 0], rec_x[j, 1], rec_x[j, 2], rec_x[j, 3] = x1, x2, x3, x4
+    final[0], final[1], final[2], final[3] = x1, x2, x3, x4
+    return cost, False, n_control, j + 1
+
+
+def _batch(
+    modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
+    dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],
+    ref: NDArray[np.float64], dist: NDArray[np.float64],
+    dt: float, spc: int, n_control: int, integrator: int, limit: float, record: bool,
+    rec_x: NDArray[np.float64], rec_c: NDArray[np.float64], rec_d: NDArray[np.float64],
+    cost: NDArray[np.float64], diverged: NDArray[np.bool_], n_done: NDArray[np.int64],
+    n_states: NDArray[np.int64], final: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    for b in prange(modes.shape[0]):
+        r = b if record else 0
+        c, dv, nd, ns = _episode(
+            modes[b], gains[b], plants[b], dom, x0[b], seeds[b], ref, dist,
+            dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[b],
+        )
+        cost[b] = c
+        diverged[b] = dv
+        n_done[b] = nd
+        n_states[b] = ns
+
+
+#: Parallel batch kernel (episodes spread over Numba's threads).
+run_batch = numba.njit(cache=True, nogil=True, parallel=True)(_batch)
+#: The same kernel on the calling thread only.
+run_batch_serial = numba.njit(cache=True, nogil=True)(_batch)
