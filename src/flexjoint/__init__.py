@@ -9,8 +9,8 @@ from __future__ import annotations
 from .controllers import (
     CONTROLLERS,
     GAIN_FIELDS,
-    ControlOutput,
     ControllerSpec,
+    ControlOutput,
     FLRBounds,
     control,
     load_gains,
@@ -48,3 +48,10 @@ __all__ = [
     "simulate",
     "simulate_batch",
 ]
+
+# Gymnasium environment: importing flexjoint registers flexjoint/FlexibleJoint-v0.
+from .env import FlexibleJointEnv
+from .env import register_envs as _register_envs
+
+__all__ += ["FlexibleJointEnv"]
+_register_envs()

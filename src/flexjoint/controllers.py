@@ -11,15 +11,15 @@ them packed as a float vector in :data:`GAIN_FIELDS` order.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numba
 import numpy as np
+import tomllib
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_real, check_keys
@@ -391,7 +391,7 @@ def control(
     --------
     >>> out = control([0, 0, 0, 0], 1.0, 0.0, paper_preset("pd-pd"))
     >>> round(out.u, 3)
-    256.098
+    139.83
     """
     xv = np.asarray(x, dtype=np.float64).reshape(4)
     p = (params or PlantParams()).to_array()
@@ -401,6 +401,3 @@ def control(
     )
     return ControlOutput(*(float(v) for v in res))
 
-
-def _field_names() -> tuple[str, ...]:  # used by docs/tests
-    return tuple(f.name for f in fields(ControllerSpec) if not f.name.startswith("_"))

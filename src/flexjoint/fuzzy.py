@@ -199,7 +199,8 @@ def rule_weights(
 
 def consequents(lower: float, upper: float) -> NDArray[np.float64]:
     """The five singletons ``c_j = l + j (u - l) / 4`` from NB (``l``) to PB (``u``)."""
-    return lower + np.arange(5) * ((upper - lower) / 4.0)
+    out: NDArray[np.float64] = lower + np.arange(5, dtype=np.float64) * ((upper - lower) / 4.0)
+    return out
 
 
 def flr(

@@ -197,8 +197,9 @@ def _batch(
     cost: NDArray[np.float64], diverged: NDArray[np.bool_], n_done: NDArray[np.int64],
     n_states: NDArray[np.int64], final: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
+    rmul = 1 if record else 0
     for b in prange(modes.shape[0]):
-        r = b if record else 0
+        r = b * rmul
         c, dv, nd, ns = _episode(
             modes[b], gains[b], plants[b], dom, x0[b], seeds[b], ref, dist,
             dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[b],

@@ -84,7 +84,7 @@ def step_metrics(
     if not outside.any():
         return overshoot, float(t[0])
     last = int(np.flatnonzero(outside)[-1])
-    return overshoot, float(t[last + 1])
+    return overshoot, round(float(t[last + 1]), 12)
 
 
 def compute_metrics(

@@ -208,7 +208,7 @@ class Trajectory:
     def __getattr__(self, name: str) -> NDArray[np.float64]:
         signals = self.__dict__.get("signals", {})
         if name in signals:
-            return signals[name]  # type: ignore[no-any-return]
+            return signals[name]
         raise AttributeError(name)
 
     def control_rate_table(self) -> tuple[list[str], NDArray[np.float64]]:
@@ -328,8 +328,8 @@ class BatchResult:
         need = _flat_keys_for(name)
         spec = ControllerSpec.from_flat(name, {k: flat[k] for k in need})
         sig = {c: self.signals[b, :nc, i].copy() for i, c in enumerate(CONTROL_SIGNALS)}
-        t = np.arange(ns) * cfg.dt
-        t_control = np.arange(nc) * cfg.control_period
+        t: NDArray[np.float64] = np.arange(ns, dtype=np.float64) * cfg.dt
+        t_control: NDArray[np.float64] = np.arange(nc, dtype=np.float64) * cfg.control_period
         plant = PlantParams(**dict(zip(PLANT_FIELDS, self.plants[b].tolist(), strict=True)))
         step = None
         if self.reference.kind == "step":
@@ -430,7 +430,7 @@ def simulate_batch(
     plants = _plants_array(plant)
     x0a = np.zeros((1, 4)) if x0 is None else np.atleast_2d(np.asarray(x0, dtype=np.float64))
     if x0a.ndim != 2 or x0a.shape[1] != 4:
-        raise ParameterError(f"x0 must have shape (4,) or (B, 4), got {np.shape(x0)}")
+        raise ParameterError(f"x0 must have shape (4,) or (B, 4), got {x0a.shape}")
     if not np.all(np.isfinite(x0a)):
         raise ParameterError("x0 must be finite")
     seed_arr = np.atleast_1d(_check_seeds(seeds))

@@ -1,0 +1,84 @@
+"""Stability analysis of the cascaded (fuzzy) PD loop (SPEC.md §6, issue 3).
+
+Everything is derived from the model: a symbolic copy of SPEC.md §1/§4
+(:mod:`flexjoint.analysis._symbolic`) is differentiated by SymPy, and every
+result is checked numerically against the compiled plant and control law.
+
+* :func:`transfer_function` — closed-loop ``X1/X1d`` of the linear nominal loop.
+* :func:`paper_jacobian`, :func:`theorem1_conditions`, :func:`worst_case_gains` —
+  the paper's block-triangular error Jacobian and Theorem 1, and the true error
+  Jacobian without the paper's ``x3d' = 0``.
+* :func:`equilibrium`, :func:`linearize`, :func:`discretize` — the true closed loop
+  about its equilibrium: continuous, exact zero-order hold, and the simulator's
+  10-step Euler map.
+* :func:`fuzzy_corners` — frozen-gain corners of the FLR output box.
+* :func:`region_of_attraction` — grid of initial states by batch simulation.
+* :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check.
+* :func:`analyze` → :class:`StabilityReport`; :func:`analyze_to_json` for the CLI.
+
+See ``docs/stability.md`` for the derivation and the numbers.
+"""
+
+from __future__ import annotations
+
+from .fast import effective_gains_batch, is_stable_batch, spectral_radius_batch
+from .linear import (
+    DISCRETIZATIONS,
+    THEOREM1_NAMES,
+    CornerResult,
+    DiscreteMap,
+    Equilibrium,
+    Linearization,
+    PaperJacobian,
+    TransferFunctionResult,
+    discretize,
+    equilibrium,
+    exact_jacobians,
+    finite_difference_jacobians,
+    fuzzy_corners,
+    linearize,
+    paper_jacobian,
+    period_matrices,
+    theorem1_conditions,
+    transfer_function,
+    worst_case_gains,
+    zero_error_adjustments,
+)
+from .report import JSON_KEYS, StabilityReport, analyze, analyze_to_json, jsonable
+from .roa import STATE_NAMES, RegionOfAttraction, default_range, plot_regions, region_of_attraction
+
+__all__ = [
+    "DISCRETIZATIONS",
+    "JSON_KEYS",
+    "STATE_NAMES",
+    "THEOREM1_NAMES",
+    "CornerResult",
+    "DiscreteMap",
+    "Equilibrium",
+    "Linearization",
+    "PaperJacobian",
+    "RegionOfAttraction",
+    "StabilityReport",
+    "TransferFunctionResult",
+    "analyze",
+    "analyze_to_json",
+    "default_range",
+    "discretize",
+    "effective_gains_batch",
+    "equilibrium",
+    "exact_jacobians",
+    "finite_difference_jacobians",
+    "fuzzy_corners",
+    "is_stable_batch",
+    "jsonable",
+    "linearize",
+    "paper_jacobian",
+    "period_matrices",
+    "plot_regions",
+    "region_of_attraction",
+    "spectral_radius_batch",
+    "theorem1_conditions",
+    "transfer_function",
+    "worst_case_gains",
+    "zero_error_adjustments",
+]

@@ -1,0 +1,478 @@
+"""``flexjoint reproduce``: every figure and table of the paper (SPEC.md §7), and better tuning.
+
+The pipeline:
+
+1. tunes every controller with the paper's protocol (``--tuner paper``: stage 1 pd-pd,
+   stage 2 FLR bounds, ablations fuzzy-pd / pd-fuzzy, single-pd) and again with
+   flexjoint's default tuner; studies are SQLite files under ``DIR/studies`` so a
+   rerun resumes instead of recomputing;
+2. evaluates three parameter sets side by side — the paper's published values, the
+   paper's protocol as reproduced here, and flexjoint's tuning — without disturbance
+   and under the paper's uniform disturbance (common random numbers: every set sees
+   the same seeds);
+3. writes the figures (PNG and SVG), the tables (CSV, and Markdown in the report),
+   ``report.md`` and ``results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .controllers import CONTROLLERS, ControllerSpec, paper_preset
+from .disturbances import Disturbance
+from .errors import ConfigError
+from .simulate import MAX_SEED, Trajectory, simulate, simulate_batch
+
+__all__ = ["ReproduceOptions", "add_reproduce_arguments", "reproduce", "run_reproduce"]
+
+#: Parameter-set keys, in report order.
+SETS: tuple[str, ...] = ("published", "paper_protocol", "flexjoint")
+SET_TITLES = {
+    "published": "paper (published values)",
+    "paper_protocol": "paper protocol (reproduced here)",
+    "flexjoint": "flexjoint tuning",
+}
+VARIANTS: tuple[str, ...] = ("pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy")
+
+
+@dataclass(frozen=True)
+class ReproduceOptions:
+    """Options of :func:`reproduce`.
+
+    Parameters
+    ----------
+    output : Path
+        Output directory.
+    quick : bool
+        Small budgets (CI and smoke tests).
+    seed : int
+        Master seed: tuning studies and evaluation disturbances derive from it.
+    budget : int, optional
+        Episodes per tuning stage (default 150, or 12 with ``quick``).
+    eval_seeds : int, optional
+        Disturbance seeds per evaluation (default 20, or 4 with ``quick``).
+    tuning_disturbance : str
+        Disturbance during tuning: ``uniform`` (the paper's, default) or ``none``.
+    progress : bool
+        Show progress on standard error.
+    """
+
+    output: Path = Path("flexjoint-results")
+    quick: bool = False
+    seed: int = 0
+    budget: int | None = None
+    eval_seeds: int | None = None
+    tuning_disturbance: str = "uniform"
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"--seed must be an integer in [0, 2**63 - 1], got {self.seed!r}")
+        for name in ("budget", "eval_seeds"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+                raise ConfigError(f"{name} must be a positive integer, got {v!r}")
+        if self.tuning_disturbance not in ("none", "uniform"):
+            raise ConfigError("tuning disturbance must be 'none' or 'uniform'")
+
+    @property
+    def stage_budget(self) -> int:
+        """Episodes per tuning stage."""
+        return self.budget or (12 if self.quick else 150)
+
+    @property
+    def n_eval_seeds(self) -> int:
+        """Disturbance seeds per evaluation."""
+        return self.eval_seeds or (4 if self.quick else 20)
+
+
+@dataclass
+class _Run:
+    """Mutable collector of what a reproduce run writes."""
+
+    out: Path
+    files: list[Path] = field(default_factory=list)
+    results: dict[str, Any] = field(default_factory=dict)
+    log: Callable[[str], None] = print
+
+    def fig(self, paths: Sequence[Path]) -> str:
+        self.files.extend(paths)
+        return paths[0].name
+
+    def table(self, name: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> Path:
+        path = self.out / f"{name}.csv"
+        with path.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for row in rows:
+                w.writerow([_csv_cell(v) for v in row])
+        self.files.append(path)
+        return path
+
+
+def _csv_cell(v: Any) -> Any:
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else ("-inf" if v < 0 else "nan"))
+    return v
+
+
+def _fmt(v: Any, digits: int = 4) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "—"
+        if math.isinf(v):
+            return "∞ (diverged)" if v > 0 else "−∞"
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _eval_seeds(seed: int, n: int) -> list[int]:
+    """Evaluation disturbance seeds, derived from the master seed (disjoint from tuning's)."""
+    ss = np.random.SeedSequence([seed, 0x45564C])  # "EVL"
+    return [int(s) & MAX_SEED for s in ss.generate_state(n, dtype=np.uint64)]
+
+
+# --------------------------------------------------------------------------- tuning
+
+
+def _tune(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
+    """Run the paper protocol with each tuner; return {tuner: protocol result}."""
+    from .tuning import DEFAULT_TUNER
+    from .tuning.pipelines import tune_paper_protocol
+
+    tuners = ["paper"] + ([DEFAULT_TUNER] if DEFAULT_TUNER != "paper" else [])
+    out: dict[str, Any] = {}
+    for tuner in tuners:
+        t0 = time.perf_counter()
+        run.log(f"[reproduce] tuning with '{tuner}' ({opts.stage_budget} episodes per stage) …")
+        res = tune_paper_protocol(
+            tuner=tuner, seed=opts.seed, budget=opts.stage_budget,
+            disturbance=opts.tuning_disturbance, study_dir=run.out / "studies" / tuner,
+            progress=opts.progress,
+        )
+        out[tuner] = res
+        run.log(f"[reproduce]   done in {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int]) -> dict[str, dict[str, Any]]:
+    """Costs and step metrics of each controller of one parameter set."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in CONTROLLERS:
+        spec = specs[name]
+        step = simulate(spec)
+        sine = simulate(spec, reference="sine")
+        noisy = simulate_batch(spec, seeds=np.array(seeds), disturbance="uniform")
+        noisy_sine = simulate_batch(spec, seeds=np.array(seeds), disturbance="uniform", reference="sine")
+        finite = noisy.cost[np.isfinite(noisy.cost)]
+        finite_sine = noisy_sine.cost[np.isfinite(noisy_sine.cost)]
+        out[name] = {
+            "cost_step": step.cost,
+            "cost_sine": sine.cost,
+            "cost_step_uniform_mean": float(noisy.cost.mean()),
+            "cost_step_uniform_std": float(finite.std()) if finite.size else math.nan,
+            "cost_sine_uniform_mean": float(noisy_sine.cost.mean()),
+            "cost_sine_uniform_std": float(finite_sine.std()) if finite_sine.size else math.nan,
+            "diverged_uniform": int(noisy.diverged.sum()),
+            **{f"step_{k}": v for k, v in step.metrics.to_dict().items() if k not in ("cost", "diverged")},
+            "diverged": step.diverged,
+            "gains": spec.to_mapping(),
+        }
+    return out
+
+
+def _all_specs_published() -> dict[str, ControllerSpec]:
+    return {name: paper_preset(name) for name in CONTROLLERS}
+
+
+# --------------------------------------------------------------------------- figures
+
+
+_SIGNALS = (
+    ("x1", "link angle $x_1$ (rad)", "x1 and reference", True),
+    ("e1", "link-angle error $e_1$ (rad)", "x1 error", False),
+    ("x3", "motor angle $x_3$ (rad)", "x3 (motor angle)", False),
+    ("x3d", "motor-angle reference $x_{3d}$ (rad)", "x3 reference (x3d)", False),
+    ("u", "torque u (N·m)", "torque", False),
+)
+
+
+def _tracking_figures(run: _Run, kind: str, specs: dict[str, ControllerSpec], seed: int) -> dict[str, str]:
+    """The six tracking plots of SPEC.md §7 for one reference, fuzzyPD vs PD."""
+    from .plots import plot_comparison, pyplot, save_figure
+
+    dist = Disturbance("uniform")
+    trajs = [simulate(specs[n], reference=kind, disturbance=dist, seed=seed) for n in ("fuzzy-fuzzy", "pd-pd")]
+    names = {}
+    ref_title = "step (the paper's square wave)" if kind == "step" else "sine"
+    for sig, ylabel, title, with_ref in _SIGNALS:
+        names[sig] = run.fig(plot_comparison(
+            trajs, sig, run.out / f"{kind}_{sig}", ylabel=ylabel, reference=with_ref,
+            title=f"{ref_title}: {title}, uniform disturbance (seed {seed})",
+            formats=("png", "svg"),
+        ))
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    tr = trajs[0]
+    for key, lab in (("dkp1", r"$\Delta k_{p1}$"), ("dkd1", r"$\Delta k_{d1}$"),
+                     ("dkp2", r"$\Delta k_{p2}$"), ("dkd2", r"$\Delta k_{d2}$")):
+        ax.step(tr.t_control, tr.signals[key], where="post", label=lab)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("FLR output (gain adjustment)")
+    ax.set_title(f"{ref_title}: fuzzyPD regulator outputs")
+    ax.grid(alpha=0.3)
+    ax.legend(ncol=4, fontsize="small")
+    names["flr"] = run.fig(save_figure(fig, run.out / f"{kind}_flr", ("png", "svg")))
+    return names
+
+
+def _single_pd_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) -> tuple[str, dict[str, Any]]:
+    from .plots import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    info: dict[str, Any] = {}
+    for i, (key, group) in enumerate(specs.items()):
+        tr = simulate(group["single-pd"])
+        lab = f"{SET_TITLES[key]} (kp={tr.controller.kp:.4g}, kd={tr.controller.kd:.4g})"
+        if tr.diverged:
+            lab += f", diverged at t = {tr.t[-1]:.2f} s"
+        ax.plot(tr.t, np.clip(tr.states[:, 0], -3, 3), color=f"C{i}", label=lab)
+        info[key] = {"diverged": tr.diverged, "cost": tr.cost,
+                     "diverged_at_s": float(tr.t[-1]) if tr.diverged else None}
+    ax.axhline(1.0, color="k", ls="--", lw=1, label="reference")
+    ax.set_ylim(-3.2, 3.2)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("link angle $x_1$ (rad), clipped to ±3")
+    ax.set_title("single PD (ablation baseline), step reference, no disturbance")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    return run.fig(save_figure(fig, run.out / "single_pd", ("png", "svg"))), info
+
+
+def _ablation_figure(run: _Run, specs: dict[str, ControllerSpec], seed: int) -> str:
+    from .plots import plot_comparison
+
+    trajs = [simulate(specs[n], disturbance="uniform", seed=seed) for n in VARIANTS]
+    return run.fig(plot_comparison(
+        trajs, "x1", run.out / "ablation_x1", ylabel="link angle $x_1$ (rad)", reference=True,
+        title=f"ablation: the four cascaded variants, uniform disturbance (seed {seed})",
+        formats=("png", "svg"),
+    ))
+
+
+def _better_tuning_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) -> str:
+    from .plots import plot_comparison
+
+    trajs: list[Trajectory] = []
+    labels = []
+    for key, group in specs.items():
+        for n in ("pd-pd", "fuzzy-fuzzy"):
+            trajs.append(simulate(group[n]))
+            labels.append(f"{'fuzzyPD' if n == 'fuzzy-fuzzy' else 'PD'} — {SET_TITLES[key]}")
+    return run.fig(plot_comparison(
+        trajs, "x1", run.out / "better_tuning_x1", ylabel="link angle $x_1$ (rad)", reference=True,
+        labels=labels, title="step response without disturbance: published vs reproduced vs flexjoint",
+        formats=("png", "svg"),
+    ))
+
+
+def _fuzzy_figures(run: _Run) -> dict[str, str]:
+    from .fuzzy import DE_DOMAIN, E_DOMAIN, KD_RULES, KP_RULES
+    from .plots import plot_membership, plot_rule_table
+
+    return {
+        "membership_e": run.fig(plot_membership(
+            E_DOMAIN, run.out / "membership_e", xlabel="angle error e (rad)",
+            title="membership functions of e1, e3", formats=("png", "svg"))),
+        "membership_de": run.fig(plot_membership(
+            DE_DOMAIN, run.out / "membership_de", xlabel="velocity error de (rad/s)",
+            title="membership functions of e2, e4", formats=("png", "svg"))),
+        "rules_kp": run.fig(plot_rule_table(KP_RULES, run.out / "rules_kp", title="rule table for Δkp",
+                                            formats=("png", "svg"))),
+        "rules_kd": run.fig(plot_rule_table(KD_RULES, run.out / "rules_kd", title="rule table for Δkd",
+                                            formats=("png", "svg"))),
+    }
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def _stability(specs: dict[str, dict[str, ControllerSpec]]) -> dict[str, Any]:
+    from .analysis import analyze, analyze_to_json
+
+    out: dict[str, Any] = {}
+    for key, group in specs.items():
+        out[key] = {n: analyze_to_json(analyze(group[n])) for n in ("pd-pd", "fuzzy-fuzzy")}
+    return out
+
+
+# --------------------------------------------------------------------------- main
+
+
+def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the whole reproduction; return the ``results.json`` content.
+
+    Writes every figure and table into ``opts.output`` with ``report.md`` and
+    ``results.json``.
+    """
+    from .cli import prepare_output_dir
+
+    out = prepare_output_dir(opts.output)
+    run = _Run(out=out, log=log or (lambda s: print(s, file=sys.stderr)))
+    t_start = time.perf_counter()
+    seeds = _eval_seeds(opts.seed, opts.n_eval_seeds)
+    fig_seed = seeds[0]
+
+    protocol = _tune(opts, run)
+    from .tuning import DEFAULT_TUNER
+
+    specs: dict[str, dict[str, ControllerSpec]] = {
+        "published": _all_specs_published(),
+        "paper_protocol": dict(protocol["paper"].specs),
+        "flexjoint": dict(protocol[DEFAULT_TUNER].specs),
+    }
+    t_tune = time.perf_counter() - t_start
+    run.log("[reproduce] evaluating the three parameter sets …")
+    evaluation = {key: _evaluate(group, seeds) for key, group in specs.items()}
+    run.log("[reproduce] stability analysis …")
+    stability = _stability(specs)
+    run.log("[reproduce] figures …")
+    figures: dict[str, Any] = {}
+    figures["convergence"] = _convergence_figures(run, protocol)
+    figures["step"] = _tracking_figures(run, "step", specs["published"], fig_seed)
+    figures["sine"] = _tracking_figures(run, "sine", specs["published"], fig_seed)
+    figures["single_pd"], single_info = _single_pd_figure(run, specs)
+    figures["ablation"] = _ablation_figure(run, specs["published"], fig_seed)
+    figures["better_tuning"] = _better_tuning_figure(run, specs)
+    figures["fuzzy"] = _fuzzy_figures(run)
+
+    results: dict[str, Any] = {
+        "options": {
+            "quick": opts.quick, "seed": opts.seed, "budget": opts.stage_budget,
+            "eval_seeds": seeds, "figure_seed": fig_seed,
+            "tuning_disturbance": opts.tuning_disturbance,
+            "tuners": {"paper_protocol": "paper", "flexjoint": DEFAULT_TUNER},
+        },
+        "tuned_values": {key: {n: group[n].to_mapping() for n in CONTROLLERS} for key, group in specs.items()},
+        "studies": {t: r.summary_dict() for t, r in protocol.items()},
+        "evaluation": evaluation,
+        "stability": stability,
+        "single_pd": single_info,
+        "figures": figures,
+        "timing_s": {"tuning": t_tune},
+    }
+    _write_tables(run, results)
+    results["timing_s"]["total"] = time.perf_counter() - t_start
+    from .report import write_report
+
+    report_path = write_report(run.out, results)
+    run.files.append(report_path)
+    results_path = run.out / "results.json"
+    from .cli import strict_json
+
+    results_path.write_text(json.dumps(json.loads(strict_json(results)), indent=2) + "\n", encoding="utf-8")
+    run.log(f"[reproduce] done in {results['timing_s']['total']:.1f} s; report: {report_path}")
+    return results
+
+
+def _convergence_figures(run: _Run, protocol: dict[str, Any]) -> dict[str, str]:
+    from .plots import plot_convergence_curves
+
+    names = {}
+    for stage, title in (("stage1", "stage 1: cascaded PD gains (pd-pd)"),
+                         ("stage2", "stage 2: FLR bounds (fuzzy-fuzzy)")):
+        curves = {f"tuner '{t}'": np.asarray(r.best_so_far(stage)) for t, r in protocol.items()}
+        names[stage] = run.fig(plot_convergence_curves(
+            curves, run.out / f"convergence_{stage}", title=f"convergence, {title}",
+            formats=("png", "svg")))
+    return names
+
+
+def _write_tables(run: _Run, results: dict[str, Any]) -> None:
+    tv = results["tuned_values"]
+    rows = []
+    for label, getter in _TUNED_ROWS:
+        rows.append([label, *(getter(tv[k]) for k in SETS)])
+    run.table("tuned_values", ["parameter", *SETS], rows)
+    ev = results["evaluation"]
+    run.table("ablation_costs", ["controller", *(f"{k}_{m}" for k in SETS for m in ("step", "step_uniform_mean"))],
+              [[n, *(ev[k][n][m] for k in SETS for m in ("cost_step", "cost_step_uniform_mean"))]
+               for n in CONTROLLERS])
+    run.table("step_metrics", ["set", "controller", "cost", "overshoot_pct", "settling_time_s",
+                               "final_error", "peak_torque"],
+              [[k, n, ev[k][n]["cost_step"], ev[k][n]["step_overshoot_pct"], ev[k][n]["step_settling_time_s"],
+                ev[k][n]["step_final_error"], ev[k][n]["step_peak_torque"]] for k in SETS for n in CONTROLLERS])
+    st = results["stability"]
+    run.table("stability", ["set", "controller", "spectral_radius_zoh", "spectral_radius_euler",
+                            "theorem1_all", "tf_num", "tf_den"],
+              [[k, n, st[k][n]["spectral_radius_zoh"], st[k][n]["spectral_radius_euler"],
+                all(st[k][n]["theorem1_conditions"].values()),
+                " ".join(f"{c:.6g}" for c in st[k][n]["tf_num"]),
+                " ".join(f"{c:.6g}" for c in st[k][n]["tf_den"])] for k in SETS for n in ("pd-pd", "fuzzy-fuzzy")])
+
+
+def _pair(group: dict[str, Any], flr: str, key: str) -> str:
+    pair = group["fuzzy-fuzzy"].get(flr, {}).get(key)
+    return "—" if pair is None else f"({pair[0]:.4g}, {pair[1]:.4g})"
+
+
+_TUNED_ROWS: tuple[tuple[str, Callable[[dict[str, Any]], Any]], ...] = (
+    ("kp1", lambda g: g["pd-pd"]["kp1"]),
+    ("kd1", lambda g: g["pd-pd"]["kd1"]),
+    ("kp2", lambda g: g["pd-pd"]["kp2"]),
+    ("kd2", lambda g: g["pd-pd"]["kd2"]),
+    ("Δkp1 bounds (l, u)", lambda g: _pair(g, "flr1", "kp")),
+    ("Δkd1 bounds (l, u)", lambda g: _pair(g, "flr1", "kd")),
+    ("Δkp2 bounds (l, u)", lambda g: _pair(g, "flr2", "kp")),
+    ("Δkd2 bounds (l, u)", lambda g: _pair(g, "flr2", "kd")),
+    ("single PD kp", lambda g: g["single-pd"]["kp"]),
+    ("single PD kd", lambda g: g["single-pd"]["kd"]),
+)
+
+
+def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``flexjoint reproduce``."""
+    p.add_argument("--output", default="flexjoint-results", help="output directory")
+    p.add_argument("--quick", action="store_true", help="small budgets (smoke test, < 60 s)")
+    p.add_argument("--seed", type=int, default=0, help="master seed, 0 … 2**63-1")
+    p.add_argument("--budget", type=int, default=None, help="episodes per tuning stage (default 150)")
+    p.add_argument("--eval-seeds", type=int, default=None, help="disturbance seeds per evaluation")
+    p.add_argument("--tuning-disturbance", default="uniform", choices=("none", "uniform"))
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    """Entry point of ``flexjoint reproduce``."""
+    opts = ReproduceOptions(
+        output=Path(args.output), quick=args.quick, seed=args.seed, budget=args.budget,
+        eval_seeds=args.eval_seeds, tuning_disturbance=args.tuning_disturbance,
+        progress=not args.no_progress,
+    )
+    reproduce(opts)
+    print(f"report: {opts.output / 'report.md'}")
+    return 0

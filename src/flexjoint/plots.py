@@ -1,0 +1,185 @@
+"""Figures (Matplotlib, imported lazily with the non-interactive Agg backend)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+    from .simulate import Trajectory
+
+__all__ = ["plot_comparison", "plot_trajectory", "pyplot", "save_figure"]
+
+#: The paper's names for the two main controllers.
+PAPER_LABELS = {"fuzzy-fuzzy": "fuzzyPD", "pd-pd": "PD", "fuzzy-pd": "fuzzyPD-PD",
+                "pd-fuzzy": "PD-fuzzyPD", "single-pd": "single PD"}
+
+
+def pyplot() -> Any:
+    """Import ``matplotlib.pyplot`` with the Agg backend (or explain how to install it)."""
+    try:
+        import matplotlib
+    except ImportError:  # pragma: no cover - matplotlib is a core dependency
+        raise ConfigError("figures need Matplotlib: pip install matplotlib") from None
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig: Figure, path: str | Path, formats: Sequence[str] = ("png",)) -> list[Path]:
+    """Save ``fig`` as ``path`` with each suffix in ``formats``; close it; return the paths."""
+    plt = pyplot()
+    base = Path(path).with_suffix("")
+    out = []
+    for fmt in formats:
+        target = base.with_suffix("." + fmt)
+        # SVG output is made deterministic (no date, fixed ids) so reruns are byte-identical.
+        meta: dict[str, Any] = {"Date": None} if fmt == "svg" else {}
+        fig.savefig(target, dpi=130, bbox_inches="tight", metadata=meta)
+        out.append(target)
+    plt.close(fig)
+    return out
+
+
+def label(name: str) -> str:
+    """Paper-style label of a controller name."""
+    return PAPER_LABELS.get(name, name)
+
+
+def plot_trajectory(traj: Trajectory, path: str | Path, formats: Sequence[str] = ("png",)) -> list[Path]:
+    """Four panels: x1 and reference; x3 and x3d; torque u; FLR outputs Δk."""
+    plt = pyplot()
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    tc = traj.t_control
+    ax = axes[0]
+    ax.plot(traj.t, traj.states[:, 0], label="$x_1$ (link)")
+    ax.step(tc, traj.signals["x1d"], where="post", ls="--", color="k", label="$x_{1d}$")
+    ax.set_ylabel("link angle (rad)")
+    ax.legend(loc="best")
+    ax = axes[1]
+    ax.plot(traj.t, traj.states[:, 2], label="$x_3$ (motor)")
+    if np.isfinite(traj.signals["x3d"]).any():
+        ax.step(tc, traj.signals["x3d"], where="post", ls="--", color="k", label="$x_{3d}$")
+    ax.set_ylabel("motor angle (rad)")
+    ax.legend(loc="best")
+    ax = axes[2]
+    ax.step(tc, traj.signals["u"], where="post", color="C3")
+    ax.set_ylabel("torque u (N·m)")
+    ax = axes[3]
+    for key, lab in (("dkp1", r"$\Delta k_{p1}$"), ("dkd1", r"$\Delta k_{d1}$"),
+                     ("dkp2", r"$\Delta k_{p2}$"), ("dkd2", r"$\Delta k_{d2}$")):
+        ax.step(tc, traj.signals[key], where="post", label=lab)
+    ax.set_ylabel("FLR output")
+    ax.set_xlabel("time t (s)")
+    ax.legend(loc="best", ncol=4, fontsize="small")
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    status = "diverged" if traj.diverged else f"J = {traj.cost:.4g} rad"
+    fig.suptitle(f"{label(traj.controller.name)} — {traj.reference.kind} reference, "
+                 f"{traj.disturbance.kind} disturbance ({status})")
+    for a in axes:
+        a.grid(alpha=0.3)
+    return save_figure(fig, path, formats)
+
+
+def plot_comparison(
+    trajs: Sequence[Trajectory], signal: str, path: str | Path, *, ylabel: str,
+    title: str, formats: Sequence[str] = ("png",), reference: bool = False,
+    labels: Sequence[str] | None = None,
+) -> list[Path]:
+    """One signal of several trajectories on one axis.
+
+    ``signal`` is a state (``x1`` … ``x4``, drawn on the integration grid) or a
+    per-control-step signal (``u``, ``e1``, ``x3d``, ``dkp1`` …, drawn as held steps).
+    """
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    names = labels or [label(tr.controller.name) for tr in trajs]
+    for tr, name in zip(trajs, names, strict=True):
+        if signal in ("x1", "x2", "x3", "x4"):
+            ax.plot(tr.t, tr.states[:, int(signal[1]) - 1], label=name)
+        else:
+            ax.step(tr.t_control, tr.signals[signal], where="post", label=name)
+    if reference and trajs:
+        ax.step(trajs[0].t_control, trajs[0].signals["x1d"], where="post", ls="--", color="k",
+                label="reference $x_{1d}$")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best")
+    return save_figure(fig, path, formats)
+
+
+def plot_membership(domain: tuple[float, float], path: str | Path, *, xlabel: str, title: str,
+                    formats: Sequence[str] = ("png",)) -> list[Path]:
+    """The five triangular membership functions over (and a little beyond) ``domain``."""
+    from .fuzzy import TERMS, membership
+
+    plt = pyplot()
+    lo, hi = domain
+    pad = 0.15 * (hi - lo)
+    x = np.linspace(lo - pad, hi + pad, 1201)
+    mu = membership(x, domain)
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for i, term in enumerate(TERMS):
+        ax.plot(x, mu[:, i], label=term)
+    ax.axvspan(lo - pad, lo, color="0.9")
+    ax.axvspan(hi, hi + pad, color="0.9")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("membership grade")
+    ax.set_ylim(-0.02, 1.08)
+    ax.set_title(title + " (shaded: clipped to the domain edge)")
+    ax.legend(loc="upper center", ncol=5, fontsize="small")
+    ax.grid(alpha=0.3)
+    return save_figure(fig, path, formats)
+
+
+def plot_rule_table(table: np.ndarray, path: str | Path, *, title: str,
+                    formats: Sequence[str] = ("png",)) -> list[Path]:
+    """A 5 × 5 rule table, rows = term of e, columns = term of de, cells = output term."""
+    from .fuzzy import TERMS
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(4.6, 4.2))
+    ax.imshow(table, cmap="coolwarm", vmin=0, vmax=4)
+    for i in range(5):
+        for j in range(5):
+            ax.text(j, i, TERMS[int(table[i, j])], ha="center", va="center", fontsize=11)
+    ax.set_xticks(range(5), TERMS)
+    ax.set_yticks(range(5), TERMS)
+    ax.set_xlabel("velocity error de")
+    ax.set_ylabel("angle error e")
+    ax.set_title(title)
+    return save_figure(fig, path, formats)
+
+
+def plot_convergence_curves(curves: dict[str, np.ndarray], path: str | Path, *, title: str,
+                            reference: float | None = None, reference_label: str = "",
+                            formats: Sequence[str] = ("png",)) -> list[Path]:
+    """Best cost so far vs episode; each value of ``curves`` is (n_seeds, n_episodes) or (n,)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    for i, (name, arr) in enumerate(curves.items()):
+        a = np.atleast_2d(np.asarray(arr, dtype=float))
+        ep = np.arange(1, a.shape[1] + 1)
+        med = np.median(a, axis=0)
+        ax.plot(ep, med, color=f"C{i}", label=name + (f" (median of {a.shape[0]})" if a.shape[0] > 1 else ""))
+        if a.shape[0] > 1:
+            ax.fill_between(ep, a.min(axis=0), a.max(axis=0), color=f"C{i}", alpha=0.2)
+    if reference is not None and np.isfinite(reference):
+        ax.axhline(reference, color="k", ls=":", label=reference_label)
+    ax.set_yscale("log")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("best cost so far J (rad)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize="small")
+    return save_figure(fig, path, formats)

@@ -1,0 +1,527 @@
+"""Tests of flexjoint.analysis: every analysis against an independent computation."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexjoint.analysis import (
+    JSON_KEYS,
+    THEOREM1_NAMES,
+    analyze,
+    analyze_to_json,
+    discretize,
+    effective_gains_batch,
+    equilibrium,
+    fuzzy_corners,
+    is_stable_batch,
+    linearize,
+    paper_jacobian,
+    period_matrices,
+    plot_regions,
+    region_of_attraction,
+    spectral_radius_batch,
+    theorem1_conditions,
+    transfer_function,
+    worst_case_gains,
+    zero_error_adjustments,
+)
+from flexjoint.analysis._symbolic import (
+    equilibrium_jacobian_functions,
+    error_jacobians,
+    symbolic_model,
+)
+from flexjoint.controllers import (
+    CONTROLLERS,
+    GAIN_FIELDS,
+    ControllerSpec,
+    control_law,
+    fuzzy_domain_array,
+    paper_preset,
+)
+from flexjoint.errors import ConfigError, ParameterError
+from flexjoint.plant import PlantParams, plant_rhs
+from flexjoint.references import Reference
+from flexjoint.simulate import SimConfig, simulate_batch
+
+P = PlantParams()
+PA = P.to_array()
+DOM = fuzzy_domain_array()
+HOLD = Reference(kind="step", amplitude=1.0, switch_time=1e12)
+
+
+def closed_loop(spec: ControllerSpec, plant: PlantParams, ref):  # continuous-time law
+    pa = plant.to_array()
+    g = spec.to_array()
+
+    def f(t, x):
+        r, rd = ref(t)
+        u = control_law(spec.mode, x[0], x[1], x[2], x[3], r, rd, g, pa, DOM)[0]
+        return np.array(plant_rhs(x[0], x[1], x[2], x[3], u, 0.0, 0.0, pa))
+
+    return f
+
+
+def numeric_jacobian(fun, x, h=1e-6):
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for i in range(x.size):
+        dx = np.zeros_like(x)
+        dx[i] = h
+        cols.append((np.asarray(fun(x + dx)) - np.asarray(fun(x - dx))) / (2 * h))
+    return np.array(cols).T
+
+
+# ----------------------------------------------------------------- symbolic model = compiled
+
+
+def test_symbolic_model_matches_compiled_functions() -> None:
+    fns = equilibrium_jacobian_functions()
+    rng = np.random.default_rng(1)
+    spec = paper_preset("pd-pd")
+    g = spec.to_array()
+    for _ in range(20):
+        x = rng.uniform(-3, 3, 4)
+        u, d1, d2, r, rd = rng.uniform(-5, 5, 5)
+        ref = np.array(plant_rhs(*x, u, d1, d2, PA))
+        np.testing.assert_allclose(fns.plant_rhs(*x, u, d1, d2, *PA), ref, rtol=1e-13, atol=1e-12)
+        uc = control_law(1, *x, r, rd, g, PA, DOM)[0]
+        us = control_law(0, *x, r, rd, g, PA, DOM)[0]
+        np.testing.assert_allclose(fns.u_cascade(*x, r, rd, *g[:4], *PA)[0], uc, rtol=1e-12)
+        np.testing.assert_allclose(fns.u_single(*x, r, rd, *g[12:14], *PA)[0], us, rtol=1e-12)
+
+
+# ----------------------------------------------------------------- 1. transfer function
+
+
+def test_tf_coefficients_paper_preset() -> None:
+    tf = transfer_function(paper_preset("pd-pd"))
+    # den = s^4 + (mu+kd2)/Im s^3 + ((k+kp2)/Im + k/Il) s^2 + ... (monic), num = (k+kp2)/Im (kd1 s + kp1)
+    np.testing.assert_allclose(tf.den, [1.0, 29.12, 915.0, 11208.7, 42534.85], rtol=1e-12)
+    np.testing.assert_allclose(tf.num, [8296.7, 42534.85], rtol=1e-12)
+    np.testing.assert_allclose(tf.num_step, [42534.85], rtol=1e-12)
+    assert tf.dc_gain == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(tf.tf.poles(), np.roots(tf.den))
+    for z, zeta, wn in zip(tf.poles, tf.damping, tf.natural_frequencies, strict=True):
+        assert wn == pytest.approx(abs(z)) and zeta == pytest.approx(-z.real / abs(z))
+    # fuzzy variants use the base gains
+    tf2 = transfer_function(paper_preset("fuzzy-fuzzy"))
+    assert tf2.num == tf.num and tf2.den == tf.den
+
+
+@pytest.mark.parametrize("name", ["pd-pd", "single-pd"])
+def test_tf_poles_equal_eigs_of_numeric_linear_loop(name: str) -> None:
+    p0 = P.replace(g=0.0)
+    spec = paper_preset(name)
+    tf = transfer_function(spec, p0)
+    f = closed_loop(spec, p0, lambda t: (0.0, 0.0))
+    a_cl = numeric_jacobian(lambda x: f(0.0, x), np.zeros(4))
+    eig = np.sort_complex(np.linalg.eigvals(a_cl))
+    np.testing.assert_allclose(np.sort_complex(np.array(tf.poles)), eig, rtol=1e-6, atol=1e-6)
+
+
+def test_tf_step_response_matches_simulated_linear_model() -> None:
+    import control
+
+    p0 = P.replace(g=0.0)
+    spec = paper_preset("pd-pd")
+    tf = transfer_function(spec, p0)
+    t = np.linspace(0.0, 3.0, 601)
+    # the simulator's step (x1d' = 0): TF num_step
+    f = closed_loop(spec, p0, lambda t: (1.0, 0.0))
+    sol = solve_ivp(f, (0, 3), np.zeros(4), t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
+    _, y = control.step_response(tf.tf_step, t)
+    np.testing.assert_allclose(sol.y[0], y, atol=1e-7)
+    # the full TF (x1d' fed): the step's derivative is an impulse kicking x4 at 0+
+    g = spec.to_array()
+    du_dref_dot = (control_law(1, 0, 0, 0, 0, 1.0, 1.0, g, p0.to_array(), DOM)[0]
+                   - control_law(1, 0, 0, 0, 0, 1.0, 0.0, g, p0.to_array(), DOM)[0])
+    kick = np.array(plant_rhs(0, 0, 0, 0, du_dref_dot, 0, 0, p0.to_array())) - np.array(
+        plant_rhs(0, 0, 0, 0, 0.0, 0, 0, p0.to_array()))
+    sol = solve_ivp(f, (0, 3), kick, t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
+    _, y = control.step_response(tf.tf, t)
+    np.testing.assert_allclose(sol.y[0], y, atol=1e-7)
+
+
+def test_tf_sine_response_matches_simulated_linear_model() -> None:
+    import control
+
+    p0 = P.replace(g=0.0)
+    spec = paper_preset("pd-pd")
+    tf = transfer_function(spec, p0)
+    t = np.linspace(0.0, 4.0, 8001)
+    f = closed_loop(spec, p0, lambda t: (math.sin(3 * t), 3 * math.cos(3 * t)))
+    sol = solve_ivp(f, (0, 4), np.zeros(4), t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
+    resp = control.forced_response(tf.tf, t, np.sin(3 * t))
+    np.testing.assert_allclose(sol.y[0], resp.outputs, atol=2e-6)
+
+
+def test_tf_is_symbolic_in_parameters() -> None:
+    tf = transfer_function(paper_preset("pd-pd"))
+    assert "kd1" in tf.num_symbolic[0] and "I_m" in tf.den_symbolic[1]
+
+
+# ----------------------------------------------------------------- 2. paper Jacobian
+
+
+def test_paper_jacobian_structure_and_eigs() -> None:
+    pj = paper_jacobian(paper_preset("pd-pd"))
+    kp1, kd1, kp2, kd2 = 52.19, 10.18, 144.5, 8.636
+    expected = np.array([
+        [0, 1, 0, 0], [-kp1, -kd1, P.k / P.I_l, 0], [0, 0, 0, 1],
+        [0, 0, -(P.k + kp2) / P.I_m, -(P.mu + kd2) / P.I_m],
+    ])
+    np.testing.assert_allclose(pj.matrix, expected, rtol=1e-14)
+    assert pj.block_triangular
+    np.testing.assert_allclose(np.array(pj.eigs), np.array(pj.eigs_closed_form), rtol=1e-12)
+    roots = np.concatenate([np.roots([1, kd1, kp1]), np.roots([P.I_m, P.mu + kd2, P.k + kp2])])
+    np.testing.assert_allclose(np.sort_complex(np.array(pj.eigs)), np.sort_complex(roots), rtol=1e-12)
+
+
+def test_paper_jacobian_symbolic_is_block_triangular() -> None:
+    j_paper, _, _ = error_jacobians()
+    assert all(v == 0 for v in j_paper[2:4, 0:2])
+
+
+def test_theorem1_conditions() -> None:
+    gains = (52.19, 10.18, 144.5, 8.636)
+    c = theorem1_conditions(gains)
+    assert tuple(c) == THEOREM1_NAMES and all(c.values())
+    c = theorem1_conditions(gains, L=(60.0, 11.0, 900.0, 29.0))
+    assert c == {"kd1>L12": False, "kp1>L11": False, "(mu+kd2)/I_m>L22": True,
+                 "(k+kp2)/I_m>L21": False}
+    with pytest.raises(ParameterError):
+        theorem1_conditions(gains, L=(0, 0, 0))
+    with pytest.raises(ParameterError):
+        theorem1_conditions(gains, L=(0, -1, 0, 0))
+
+
+def test_fuzzy_worst_case() -> None:
+    spec = paper_preset("fuzzy-fuzzy")
+    w = worst_case_gains(spec)
+    np.testing.assert_allclose(w, (52.19 - 11.61, 10.18 - 3.228, 144.5 - 16.94, 8.636 - 0.1))
+    pj = paper_jacobian(spec, fuzzy_worst=True)
+    np.testing.assert_allclose(pj.gains, w)
+    roots = np.concatenate([np.roots([1, w[1], w[0]]), np.roots([P.I_m, P.mu + w[3], P.k + w[2]])])
+    np.testing.assert_allclose(np.sort_complex(np.array(pj.eigs)), np.sort_complex(roots), rtol=1e-12)
+    # fuzzy-pd: only FLR1 enters
+    w2 = worst_case_gains(paper_preset("fuzzy-pd"))
+    np.testing.assert_allclose(w2, (52.19 - 11.61, 10.18 - 3.228, 144.5, 8.636))
+
+
+def test_true_error_jacobian_is_similar_to_true_closed_loop() -> None:
+    """J_true (e-coordinates) = T A_cl T^-1 with T = de/dx, all numeric from compiled code."""
+    spec = paper_preset("pd-pd")
+    r = 1.0
+    pj = paper_jacobian(spec, set_point=r)
+    eq = equilibrium(spec, set_point=r)
+    f = closed_loop(spec, P, lambda t: (r, 0.0))
+    g = spec.to_array()
+    a_cl = numeric_jacobian(lambda x: f(0.0, x), np.array(eq.x))
+
+    def to_e(x):
+        x3d = control_law(1, *x, r, 0.0, g, PA, DOM)[1]
+        return np.array([r - x[0], -x[1], x3d - x[2], -x[3]])
+
+    t = numeric_jacobian(to_e, np.array(eq.x))
+    j_num = t @ a_cl @ np.linalg.inv(t)
+    np.testing.assert_allclose(pj.true_matrix, j_num, atol=2e-6)
+    # rows 1, 2, 4 are the paper's; row 3 carries x3d'
+    np.testing.assert_allclose(pj.true_matrix[[0, 1, 3]], pj.matrix[[0, 1, 3]], atol=1e-12)
+    np.testing.assert_allclose(pj.true_matrix[2] - pj.matrix[2], pj.x3d_dot_row, atol=1e-12)
+    lin = linearize(spec, set_point=r)
+    np.testing.assert_allclose(np.array(pj.true_eigs), np.array(lin.eigs), rtol=1e-9)
+
+
+def test_theorem1_holds_but_true_loop_is_unstable() -> None:
+    """The consequence of x3d' = 0: Theorem 1 (L = 0) accepts gains the real loop rejects."""
+    spec = paper_preset("pd-pd").with_flat(kd2=2.0)  # violates mu + kd2 > I_m kd1
+    rep = analyze(spec, corners=False)
+    assert all(rep.theorem1_conditions.values())
+    assert max(z.real for z in rep.paper_jacobian_eigs) < 0
+    assert max(z.real for z in rep.closed_loop_eigs_continuous) > 0
+    assert rep.spectral_radius_zoh > 1 and rep.spectral_radius_euler > 1
+    # and the simulator agrees: a small perturbation grows
+    x0 = np.array(rep.linearization.equilibrium.x) + [1e-4, 0, 0, 0]
+    res = simulate_batch(spec, x0=x0, reference=HOLD, config=SimConfig(duration=3.0), parallel=False)
+    assert res.diverged[0] or np.max(np.abs(res.final_state[0] - rep.linearization.equilibrium.x)) > 1e-2
+
+
+def test_paper_jacobian_rejects_single_pd() -> None:
+    with pytest.raises(ConfigError):
+        paper_jacobian(paper_preset("single-pd"))
+
+
+# ----------------------------------------------------------------- 3. true loop
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_linearization_exact_vs_finite_differences(name: str) -> None:
+    for r in (1.0, -0.4):
+        lin = linearize(paper_preset(name), set_point=r)
+        assert lin.equilibrium.residual < 1e-12
+        assert max(lin.fd_error.values()) < 1e-6
+        # independent: closed-loop Jacobian straight from the compiled functions
+        f = closed_loop(paper_preset(name), P, lambda t, r=r: (r, 0.0))
+        a_cl = numeric_jacobian(lambda x, f=f: f(0.0, x), np.array(lin.equilibrium.x))
+        np.testing.assert_allclose(lin.A_cl, a_cl, atol=1e-5)
+
+
+def test_equilibrium() -> None:
+    eq = equilibrium(paper_preset("pd-pd"), set_point=1.0)
+    np.testing.assert_allclose(eq.x, [1.0, 0.0, 1.0 + P.mgl * math.cos(1.0) / P.k, 0.0])
+    assert eq.u == pytest.approx(P.mgl * math.cos(1.0))
+    eq = equilibrium(paper_preset("single-pd"), set_point=1.0)
+    x1 = eq.x[0]
+    assert 117.0 * (1.0 - x1) == pytest.approx(P.mgl * math.cos(x1), abs=1e-10)
+    with pytest.raises(ParameterError):
+        equilibrium(ControllerSpec(name="single-pd", kp=0.0, kd=1.0))
+
+
+def test_fuzzy_linearization_uses_zero_error_gains() -> None:
+    spec = paper_preset("fuzzy-fuzzy")
+    adj = zero_error_adjustments(spec)
+    np.testing.assert_allclose(adj, ((15.27 - 11.61) / 2, (0.1 - 3.228) / 2,
+                                     (2.997 - 16.94) / 2, (0.9537 - 0.1) / 2), rtol=1e-12)
+    lin = linearize(spec)
+    np.testing.assert_allclose(lin.gains, np.array([52.19, 10.18, 144.5, 8.636]) + adj)
+    # one-sided differences of the compiled fuzzy law converge to the same K from both sides
+    eq = np.array(lin.equilibrium.x)
+    g = spec.to_array()
+    for i in range(4):
+        for h in (1e-5, -1e-5):
+            dx = np.zeros(4)
+            dx[i] = h
+            du = (control_law(2, *(eq + dx), 1.0, 0.0, g, PA, DOM)[0]
+                  - control_law(2, *eq, 1.0, 0.0, g, PA, DOM)[0]) / h
+            assert du == pytest.approx(lin.K[i], rel=1e-3, abs=1e-3)
+    # the pd-pd law with the frozen zero-error gains has the same linearization
+    frozen = linearize(paper_preset("pd-pd"), gains_override=lin.gains)
+    np.testing.assert_allclose(frozen.K, lin.K, rtol=1e-12)
+
+
+def test_flr_slopes_drop_out_symbolically() -> None:
+    import sympy as sp
+
+    sm = symbolic_model()
+    x1, x2, _, _ = sm.x
+    e1, e2 = sm.x1d - x1, sm.x1d_dot - x2
+    f_kp = sp.Function("dkp1")(e1, e2)
+    kp1 = sm.gains[0]
+    u = sm.u_cascade.subs(kp1, kp1 + f_kp)
+    sub = sm.equilibrium_subs()
+    k1 = sp.simplify(u.diff(x1).subs(sub).subs(sm.x1d, sm.x1e).doit())
+    expected = sm.u_cascade.subs(kp1, kp1 + f_kp).diff(x1)
+    assert not k1.has(sp.Derivative)  # the slope terms multiply e1 = 0
+    assert expected.has(sp.Derivative)
+
+
+def test_zoh_map_matches_control_c2d_and_ode() -> None:
+    import control
+
+    lin = linearize(paper_preset("pd-pd"))
+    zoh = discretize(lin, "zoh")
+    sysd = control.c2d(control.ss(np.array(lin.A), np.array(lin.B)[:, None], np.eye(4), 0), 0.05, "zoh")
+    np.testing.assert_allclose(zoh.Phi, sysd.A, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(zoh.Gamma, sysd.B[:, 0], rtol=1e-10, atol=1e-14)
+    # against the nonlinear plant over one period with the torque held (tight ODE)
+    spec = paper_preset("pd-pd")
+    g = spec.to_array()
+    eq = np.array(lin.equilibrium.x)
+
+    def period(x0):
+        u = control_law(1, *x0, 1.0, 0.0, g, PA, DOM)[0]
+        sol = solve_ivp(lambda t, x: plant_rhs(*x, u, 0.0, 0.0, PA), (0, 0.05), x0,
+                        rtol=1e-12, atol=1e-14, method="DOP853")
+        return sol.y[:, -1]
+
+    m_num = numeric_jacobian(period, eq, h=1e-5)
+    np.testing.assert_allclose(zoh.M, m_num, atol=1e-5)
+    assert zoh.spectral_radius == pytest.approx(max(abs(z) for z in zoh.eigs))
+    np.testing.assert_allclose([cmath_exp(z * 0.05) for z in zoh.continuous_equivalent], zoh.eigs,
+                               rtol=1e-12)
+
+
+def cmath_exp(z: complex) -> complex:
+    import cmath
+
+    return cmath.exp(z)
+
+
+@pytest.mark.parametrize("name", ["pd-pd", "fuzzy-fuzzy", "single-pd"])
+def test_discrete_maps_match_kernel_simulation(name: str) -> None:
+    spec = paper_preset(name)
+    lin = linearize(spec)
+    eps = 1e-6
+    x0 = np.array(lin.equilibrium.x)[None] + eps * np.vstack([np.eye(4), -np.eye(4)])
+    for integ, method in (("euler", "euler"), ("rk4", "rk4")):
+        m = discretize(lin, method).M
+        cfg = SimConfig(duration=0.25, integrator=integ)
+        res = simulate_batch([spec] * 8, x0=x0, reference=HOLD, record=True, config=cfg, parallel=False)
+        for n in (1, 5):
+            xs = res.states[:, 10 * n, :]
+            m_sim = ((xs[:4] - xs[4:]) / (2 * eps)).T
+            np.testing.assert_allclose(m_sim, np.linalg.matrix_power(m, n), atol=1e-6 * n)
+
+
+def test_euler_map_is_power_of_euler_step() -> None:
+    lin = linearize(paper_preset("pd-pd"))
+    phi, gam = period_matrices(np.array(lin.A), np.array(lin.B), "euler")
+    s = np.eye(4) + 0.005 * np.array(lin.A)
+    np.testing.assert_allclose(phi, np.linalg.matrix_power(s, 10), rtol=1e-13)
+    np.testing.assert_allclose(gam, sum(np.linalg.matrix_power(s, i) for i in range(10)) @ (0.005 * np.array(lin.B)),
+                               rtol=1e-12)
+    # open loop: the flexible mode grows under forward Euler, |1 + lambda dt| ~ 1.0048
+    lam = np.linalg.eigvals(np.array(lin.A))
+    flex = lam[np.argmax(np.abs(lam.imag))]
+    assert flex.real < 0 and abs(1 + 0.005 * flex) == pytest.approx(1.0048, abs=1e-4)
+
+
+def test_fuzzy_corners() -> None:
+    spec = paper_preset("fuzzy-fuzzy")
+    corners = fuzzy_corners(spec)
+    assert len(corners) == 16 and sum(c.paper_worst for c in corners) == 1
+    worst = next(c for c in corners if c.paper_worst)
+    np.testing.assert_allclose(worst.gains, worst_case_gains(spec))
+    direct = discretize(linearize(paper_preset("pd-pd"), gains_override=worst.gains), "euler")
+    assert worst.spectral_radius_euler == pytest.approx(direct.spectral_radius, rel=1e-12)
+    assert len(fuzzy_corners(paper_preset("fuzzy-pd"))) == 4
+    assert fuzzy_corners(paper_preset("pd-pd")) == ()
+
+
+# ----------------------------------------------------------------- fast batch check
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+def test_spectral_radius_batch_matches_per_spec(name: str, method: str) -> None:
+    rng = np.random.default_rng(7)
+    base = paper_preset("fuzzy-fuzzy").to_array()
+    gains = np.tile(base, (6, 1))
+    gains[:, :4] *= rng.uniform(0.5, 1.5, (6, 4))
+    gains[:, 4:12] *= rng.uniform(0.2, 2.0, (6, 8))
+    gains[:, 12:] *= rng.uniform(0.5, 1.5, (6, 2))
+    rho = spectral_radius_batch(name, gains, set_point=0.7, method=method)
+    for b in range(6):
+        spec = ControllerSpec.from_flat(name, dict(zip(GAIN_FIELDS, gains[b].tolist(), strict=True)))
+        ref = discretize(linearize(spec, set_point=0.7), method).spectral_radius
+        assert rho[b] == pytest.approx(ref, rel=1e-9)
+
+
+def test_effective_gains_batch_matches_compiled_flr() -> None:
+    g = paper_preset("fuzzy-fuzzy").to_array()
+    eff = effective_gains_batch("fuzzy-fuzzy", g)[0]
+    lin = linearize(paper_preset("fuzzy-fuzzy"))
+    np.testing.assert_allclose(eff, lin.gains, rtol=1e-14)
+
+
+def test_batch_stability_agrees_with_simulation() -> None:
+    rng = np.random.default_rng(3)
+    n = 24
+    gains = np.tile(paper_preset("pd-pd").to_array(), (n, 1))
+    gains[:, :4] = rng.uniform([0, 0, 0, 0], [150, 30, 150, 30], (n, 4))
+    rho = spectral_radius_batch("pd-pd", gains)
+    eq = np.array(equilibrium(paper_preset("pd-pd")).x)
+    res = simulate_batch("pd-pd", gains, x0=eq + [1e-6, 0, 0, 0], reference=HOLD, parallel=False)
+    dev = np.max(np.abs(res.final_state - eq), axis=1)
+    dev[res.diverged] = np.inf
+    for b in range(n):
+        if rho[b] < 0.99:
+            assert dev[b] < 1e-8
+        elif rho[b] > 1.01:
+            assert dev[b] > 1e-5  # grew tenfold from 1e-6
+    assert (rho < 1).any() and (rho > 1).any()
+
+
+def test_is_stable_batch_and_validation() -> None:
+    g = np.stack([paper_preset("pd-pd").to_array(), paper_preset("pd-pd").with_flat(kd2=2.0).to_array()])
+    rho = spectral_radius_batch("pd-pd", g)
+    assert rho.shape == (2,)
+    np.testing.assert_array_equal(is_stable_batch("pd-pd", g), [True, False])
+    assert not is_stable_batch("pd-pd", g[:1], margin=1 - rho[0] + 1e-9)[0]
+    assert is_stable_batch("pd-pd", g[:1], margin=1 - rho[0] - 1e-9)[0]
+    assert spectral_radius_batch("pd-pd", g[0]).shape == (1,)
+    with pytest.raises(ParameterError):
+        spectral_radius_batch("pd-pd", np.zeros((3, 13)))
+    with pytest.raises(ParameterError):
+        spectral_radius_batch("pd-pd", np.full((1, 14), np.nan))
+    with pytest.raises(ConfigError):
+        spectral_radius_batch("pd-pd", g, method="tustin")
+    with pytest.raises(ConfigError):
+        spectral_radius_batch("nope", g)
+    with pytest.raises(ParameterError):
+        is_stable_batch("pd-pd", g, margin=1.5)
+    single = np.zeros((1, 14))
+    assert np.isinf(spectral_radius_batch("single-pd", single)[0])
+
+
+# ----------------------------------------------------------------- ROA
+
+
+def test_region_of_attraction(tmp_path) -> None:
+    rois = []
+    for name in ("pd-pd", "fuzzy-fuzzy"):
+        for axes in (("x1", "x2"), ("x1", "x3")):
+            roa = region_of_attraction(paper_preset(name), axes=axes, n=(9, 7), parallel=False)
+            assert roa.converged.shape == (9, 7) and roa.values[0].shape == (9,)
+            assert roa.converged.all()  # the paper's gains: the whole default box converges
+            rois.append(roa)
+    unstable = region_of_attraction(paper_preset("pd-pd").with_flat(kd2=2.0), n=5, parallel=False)
+    assert not unstable.converged.any()
+    fig_path = tmp_path / "roa.png"
+    plot_regions(rois, fig_path)
+    assert fig_path.stat().st_size > 1000
+    rois[0].plot(tmp_path / "one.png")
+    json.dumps(rois[0].to_dict(), allow_nan=False)
+    roa = rois[1]
+    i, j = 2, 3
+    x0 = np.array(roa.base_state)
+    x0[0], x0[2] = roa.values[0][i], roa.values[1][j]
+    res = simulate_batch(paper_preset("pd-pd"), x0=x0, reference=HOLD, parallel=False)
+    assert roa.final_error[i, j] == pytest.approx(np.max(np.abs(res.final_state[0] - roa.equilibrium)))
+    with pytest.raises(ConfigError):
+        region_of_attraction(paper_preset("pd-pd"), axes=("x1", "x1"))
+    with pytest.raises(ParameterError):
+        region_of_attraction(paper_preset("pd-pd"), n=1)
+
+
+# ----------------------------------------------------------------- report / JSON
+
+
+@pytest.mark.parametrize("name", ["fuzzy-fuzzy", "pd-pd", "single-pd"])
+def test_analyze_report_and_json(name: str) -> None:
+    rep = analyze(paper_preset(name))
+    js = analyze_to_json(rep)
+    assert tuple(js) == JSON_KEYS
+    text = json.dumps(js, allow_nan=False)
+    back = json.loads(text)
+    assert back["tf_den"][0] == 1.0
+    assert all(len(p) == 2 for p in back["poles"])
+    json.dumps(rep.to_dict(), allow_nan=False)
+    summary = rep.summary()
+    assert "spectral radius" in summary and "Transfer function" in summary
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        rep.controller = "x"  # type: ignore[misc]
+    if name == "single-pd":
+        assert js["paper_jacobian_eigs"] is None and js["theorem1_conditions"] is None
+        assert js["spectral_radius_euler"] > 1
+    else:
+        assert set(js["theorem1_conditions"]) == set(THEOREM1_NAMES)
+        assert js["spectral_radius_euler"] < 1 and js["spectral_radius_zoh"] < 1
+        np.testing.assert_allclose(sorted(p[0] for p in js["paper_jacobian_eigs_fuzzy_worst"]),
+                                   [-14.3933333333, -14.3933333333, -3.476, -3.476])
+        assert "e3' = e4" in summary
+
+
+def test_analyze_validation() -> None:
+    with pytest.raises(ParameterError):
+        analyze(paper_preset("pd-pd"), L=(1, 2))
+    with pytest.raises(ConfigError):
+        analyze("pd-pd")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError):
+        analyze_to_json({})  # type: ignore[arg-type]
