@@ -24,7 +24,7 @@ def run_json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
 
 def test_simulate_json_matches_api(capsys: pytest.CaptureFixture[str]) -> None:
     data = run_json(capsys, ["simulate", "--controller", "pd-pd", "--json"])
-    assert SIMULATE_KEYS <= data.keys()
+    assert data.keys() >= SIMULATE_KEYS
     traj = simulate(paper_preset("pd-pd"))
     assert data["cost"] == traj.cost
     assert data["diverged"] is False

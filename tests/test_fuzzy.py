@@ -62,7 +62,7 @@ rate = st.floats(-12.0, 12.0)
 
 
 def test_rule_tables_are_spec_tables():
-    assert TERMS == tuple(NAMES)
+    assert tuple(NAMES) == TERMS
     assert [[NAMES[v] for v in row] for row in KP_RULES.tolist()] == SPEC_KP
     assert [[NAMES[v] for v in row] for row in KD_RULES.tolist()] == SPEC_KD
     assert not KP_RULES.flags.writeable and not KD_RULES.flags.writeable

@@ -412,7 +412,7 @@ def _free_oscillation(integrator: str, dt: float = 0.005):
 
 
 def test_euler_energy_grows_by_exact_factor():
-    traj, energy, momentum, z = _free_oscillation("euler")
+    _traj, energy, momentum, z = _free_oscillation("euler")
     n = np.arange(energy.size)
     expected = energy[0] * (1.0 + z * z) ** n
     np.testing.assert_allclose(energy, expected, rtol=1e-9)

@@ -69,7 +69,7 @@ def test_numpy_scalars_and_ints_accepted_as_floats():
 
 def test_mapping_and_replace_validate():
     assert PlantParams.from_mapping({"k": 50.0}).k == 50.0
-    with pytest.raises(ConfigError, match="stiffness|kk"):
+    with pytest.raises(ConfigError, match="kk"):
         PlantParams.from_mapping({"kk": 50.0})
     with pytest.raises(ParameterError, match="I_m"):
         PlantParams().replace(I_m=-0.3)

@@ -218,7 +218,11 @@ def test_batch_equals_per_episode(mixed_batch, reference):
         assert tb.states.tobytes() == one.states.tobytes()
         for k in CONTROL_SIGNALS:
             assert tb.signals[k].tobytes() == one.signals[k].tobytes()
-        assert tb.controller == spec and tb.plant == plants[b] and tb.seed == seeds[b]
+        # the trajectory keeps the gains its controller uses (unused preset fields dropped)
+        assert tb.controller.name == spec.name
+        assert tb.controller.flat().items() <= spec.flat().items()
+        assert tb.controller.required_fields(spec.name) == spec.required_fields(spec.name)
+        assert tb.plant == plants[b] and tb.seed == seeds[b]
         assert tb.metrics == one.metrics
 
 

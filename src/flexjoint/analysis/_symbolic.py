@@ -252,9 +252,7 @@ def closed_loop_tf_coeffs(single: bool) -> tuple[tuple[Any, ...], tuple[Any, ...
     k_r = law.diff(sm.x1d)
     k_v = law.diff(sm.x1d_dot)
     # both are linear: check nothing was lost
-    residual = sp.simplify(
-        law - (k * sp.Matrix(x))[0] - k_r * sm.x1d - k_v * sm.x1d_dot
-    )
+    residual = sp.expand(law - (k * sp.Matrix(x))[0] - k_r * sm.x1d - k_v * sm.x1d_dot)
     if residual != 0:  # pragma: no cover - structural guarantee
         raise RuntimeError("control law is not linear at g = 0")
     sys_m = s * sp.eye(4) - a - b * k
@@ -268,12 +266,12 @@ def closed_loop_tf_coeffs(single: bool) -> tuple[tuple[Any, ...], tuple[Any, ...
     # normalize: monic denominator
     lead_a = den_a.LC()
     lead_b = den_b.LC()
-    num_c = tuple(sp.simplify(c / lead_a) for c in num_a.all_coeffs())
-    den_c = tuple(sp.simplify(c / lead_a) for c in den_a.all_coeffs())
-    num_s = tuple(sp.simplify(c / lead_b) for c in num_b.all_coeffs())
-    den_s = tuple(sp.simplify(c / lead_b) for c in den_b.all_coeffs())
+    num_c = tuple(sp.factor(sp.cancel(c / lead_a)) for c in num_a.all_coeffs())
+    den_c = tuple(sp.factor(sp.cancel(c / lead_a)) for c in den_a.all_coeffs())
+    num_s = tuple(sp.factor(sp.cancel(c / lead_b)) for c in num_b.all_coeffs())
+    den_s = tuple(sp.factor(sp.cancel(c / lead_b)) for c in den_b.all_coeffs())
     if len(den_s) != len(den_c) or any(
-        sp.simplify(p - q) != 0 for p, q in zip(den_s, den_c, strict=True)
+        sp.cancel(p - q) != 0 for p, q in zip(den_s, den_c, strict=True)
     ):  # pragma: no cover - structural guarantee
         raise RuntimeError("step and full transfer functions have different denominators")
     return num_c, den_c, num_s
@@ -320,7 +318,8 @@ def error_jacobians() -> tuple[Any, Any, Any]:
 
     def jac(rows: list[Any]) -> Any:
         mat = sp.Matrix(rows).jacobian(list(e)).subs(at).subs(final)
-        return sp.simplify(mat)
+        return mat.applyfunc(lambda v: sp.factor(sp.cancel(v)))
 
-    row = sp.simplify(sp.Matrix([x3d_dot_e]).jacobian(list(e)).subs(at).subs(final))
+    row = sp.Matrix([x3d_dot_e]).jacobian(list(e)).subs(at).subs(final)
+    row = row.applyfunc(lambda v: sp.factor(sp.cancel(v)))
     return jac(paper), jac(true), row

@@ -76,7 +76,7 @@ def effective_gains_batch(
     if controller == "single-pd":
         return g[:, 12:14].copy()
     dom = tuple(float(v) for v in _domains(e_domain, de_domain))
-    a_kp, b_kp, a_kd, b_kd = _zero_error_weights(dom)  # type: ignore[arg-type]
+    a_kp, b_kp, a_kd, b_kd = _zero_error_weights((dom[0], dom[1], dom[2], dom[3]))
     eff = g[:, 0:4].copy()
     use1, use2 = USES_FLR[controller]
     for use, col in ((use1, 4), (use2, 8)):
@@ -101,8 +101,10 @@ def _cascade_period(
 
 
 def _single_equilibrium(kp: NDArray[np.float64], r: float, p: PlantParams) -> NDArray[np.float64]:
-    """Vectorized bisection for ``kp (r - x1) = m g l cos(x1)`` on the bracket of
-    :func:`flexjoint.analysis.linear.equilibrium` (``kp > 0``).
+    """Vectorized bisection for the single-PD equilibrium link angle (``kp > 0``).
+
+    Solves ``x4' = 0`` at rest, i.e. ``kp (r - x1) = m g l cos(x1)``, on the bracket of
+    :func:`flexjoint.analysis.linear.equilibrium`.
     """
     fns = equilibrium_jacobian_functions()
     pa = p.to_array()

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 import scipy.optimize
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import as_real
 from ..controllers import USES_FLR, ControllerSpec, control_law, fuzzy_domain_array
@@ -68,8 +68,6 @@ THEOREM1_NAMES: tuple[str, str, str, str] = (
     "kd1>L12", "kp1>L11", "(mu+kd2)/I_m>L22", "(k+kp2)/I_m>L21",
 )
 
-Complex = complex
-
 
 def _readonly(a: NDArray[Any]) -> NDArray[Any]:
     a = np.array(a)
@@ -77,7 +75,7 @@ def _readonly(a: NDArray[Any]) -> NDArray[Any]:
     return a
 
 
-def _sorted_eigs(values: NDArray[np.complex128] | Sequence[complex]) -> tuple[complex, ...]:
+def _sorted_eigs(values: ArrayLike) -> tuple[complex, ...]:
     """Eigenvalues as Python complex numbers, sorted by (real part, imaginary part)."""
     out = [complex(v) for v in np.asarray(values).ravel()]
     return tuple(sorted(out, key=lambda z: (round(z.real, 12), round(z.imag, 12))))
@@ -250,7 +248,7 @@ def transfer_function(spec: ControllerSpec, plant: PlantParams | None = None) ->
     num, den, num_step = (tuple(float(c) for c in row) for row in fn(*gains, *p.to_array()))
     poles = _sorted_eigs(np.roots(den))
     zeros = _sorted_eigs(np.roots(num)) if len(num) > 1 else ()
-    dc = num[-1] / den[-1] if den[-1] != 0 else math.inf
+    dc = num[-1] / den[-1] if den[-1] != 0 else math.nan
     wn = tuple(abs(z) for z in poles)
     zeta = tuple((-z.real / abs(z)) if abs(z) > 0 else math.nan for z in poles)
     return TransferFunctionResult(
@@ -324,7 +322,7 @@ def _paper_functions() -> tuple[Any, Any, Any, Any, bool]:
         disc = b**2 - 4 * a * c
         roots += [(-b + sp.sqrt(disc)) / (2 * a), (-b - sp.sqrt(disc)) / (2 * a)]
     cmath_mod = [{"sqrt": cmath.sqrt}, "math"]
-    triangular = bool(all(sp.simplify(v) == 0 for v in j_paper[2:4, 0:2]))
+    triangular = bool(all(sp.cancel(v) == 0 for v in j_paper[2:4, 0:2]))
     return (
         sp.lambdify(args, j_paper.tolist(), modules="math"),
         sp.lambdify(args, j_true.tolist(), modules="math"),
@@ -418,7 +416,7 @@ def paper_jacobian(
     row = np.array(f_row(*args), dtype=np.float64)
     closed = _sorted_eigs(np.array([complex(z) for z in f_roots(*args)]))
     return PaperJacobian(
-        gains=gains,  # type: ignore[arg-type]
+        gains=gains,
         matrix=_readonly(jp), block_triangular=tri,
         eigs=_sorted_eigs(np.linalg.eigvals(jp)), eigs_closed_form=closed,
         theorem1=theorem1_conditions(gains, p, L), L=_check_L(L),
@@ -610,19 +608,19 @@ def finite_difference_jacobians(
     g = spec.to_array()
     a = np.empty((4, 4))
     k = np.empty(4)
+    def rhs(xv: NDArray[np.float64], uv: float) -> NDArray[np.float64]:
+        return np.array(plant_rhs(xv[0], xv[1], xv[2], xv[3], uv, 0.0, 0.0, pa), dtype=np.float64)
+
+    def law(xv: NDArray[np.float64]) -> float:
+        out = control_law(spec.mode, xv[0], xv[1], xv[2], xv[3], set_point, 0.0, g, pa, dom)
+        return float(out[0])
+
     for i in range(4):
         dx = np.zeros(4)
         dx[i] = h
-        xp, xm = x + dx, x - dx
-        fp = np.array(plant_rhs(*xp, u, 0.0, 0.0, pa))
-        fm = np.array(plant_rhs(*xm, u, 0.0, 0.0, pa))
-        a[:, i] = (fp - fm) / (2 * h)
-        up = control_law(spec.mode, *xp, set_point, 0.0, g, pa, dom)[0]
-        um = control_law(spec.mode, *xm, set_point, 0.0, g, pa, dom)[0]
-        k[i] = (up - um) / (2 * h)
-    fp = np.array(plant_rhs(*x, u + h, 0.0, 0.0, pa))
-    fm = np.array(plant_rhs(*x, u - h, 0.0, 0.0, pa))
-    b = (fp - fm) / (2 * h)
+        a[:, i] = (rhs(x + dx, u) - rhs(x - dx, u)) / (2 * h)
+        k[i] = (law(x + dx) - law(x - dx)) / (2 * h)
+    b = (rhs(x, u + h) - rhs(x, u - h)) / (2 * h)
     return a, b, k
 
 

@@ -239,7 +239,10 @@ def _summary(r: StabilityReport) -> str:
     lines = [
         f"Stability analysis: controller {r.controller}, set point x1d = {r.set_point:g} rad",
         "",
-        f"1. Transfer function X1/X1d ({tf.controller} PD, linear nominal model: g = 0, x3d' = 0)",
+        "1. Transfer function X1/X1d ("
+        + ("single PD" if tf.controller == "single-pd" else "cascaded PD, base gains")
+        + ", linear nominal model: g = 0, no disturbance"
+        + ("" if tf.controller == "single-pd" else ", x3d' = 0") + ")",
         f"   num: {_poly(tf.num)}",
         f"   den: {_poly(tf.den)}",
         f"   (step reference with x1d' = 0: num = {_poly(tf.num_step)})",

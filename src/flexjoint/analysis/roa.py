@@ -238,8 +238,8 @@ def region_of_attraction(
     err = np.max(np.abs(res.final_state - xeq[None, :]), axis=1)
     err = np.where(div | ~np.isfinite(err), np.inf, err)
     conv = (~div) & (err < tol_f)
-    for a in (v0, v1, xeq, base):
-        a.setflags(write=False)
+    for arr in (v0, v1, xeq, base):
+        arr.setflags(write=False)
     return RegionOfAttraction(
         controller=spec.name, axes=(ax0, ax1), values=(v0, v1),
         converged=conv.reshape(n0, n1), diverged=div.reshape(n0, n1),
