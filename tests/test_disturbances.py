@@ -1,4 +1,4 @@
-"""Disturbance models (SPEC.md §2) and the kernel's copy of NumPy's Philox stream."""
+"""Disturbance models (SPEC.md §2) and the kernel's copy of NumPy's default_rng stream."""
 
 from __future__ import annotations
 
@@ -8,23 +8,23 @@ import numpy as np
 import pytest
 
 from flexjoint import Disturbance, SimConfig, paper_preset, simulate, simulate_batch
-from flexjoint._rng import philox_doubles
+from flexjoint._rng import pcg64_doubles
 from flexjoint.errors import ConfigError, ParameterError
 
 SEEDS = [0, 1, 2, 42, 2**31 - 1, 2**32, 2**32 + 1, 123456789012345678, 2**62, 2**63 - 1]
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_philox_stream_equals_numpy(seed):
+def test_pcg64_stream_equals_numpy(seed):
     n = 4 * 257 + 3  # crosses many 4-word buffer refills
-    ours = philox_doubles(np.uint64(seed), n)
-    theirs = np.random.Generator(np.random.Philox(key=seed)).random(n)
+    ours = pcg64_doubles(np.uint64(seed), n)
+    theirs = np.random.default_rng(seed).random(n)
     assert ours.tobytes() == theirs.tobytes()
 
 
-def test_philox_streams_differ_between_seeds():
-    a = philox_doubles(np.uint64(0), 64)
-    b = philox_doubles(np.uint64(1), 64)
+def test_pcg64_streams_differ_between_seeds():
+    a = pcg64_doubles(np.uint64(0), 64)
+    b = pcg64_doubles(np.uint64(1), 64)
     assert not np.any(a == b)
     assert np.all((a >= 0) & (a < 1))
 
@@ -36,7 +36,7 @@ def test_sample_is_what_the_kernel_used(seed):
     used = traj.disturbance_values
     assert used.shape == (2000, 2)
     assert used.tobytes() == dist.sample(seed, 2000).tobytes()
-    numpy_direct = np.random.Generator(np.random.Philox(key=seed)).uniform(-10, 10, size=(2000, 2))
+    numpy_direct = np.random.default_rng(seed).uniform(-10, 10, size=(2000, 2))
     assert used.tobytes() == numpy_direct.tobytes()
     assert np.all(np.abs(used) <= 10.0)
 
@@ -48,7 +48,7 @@ def test_asymmetric_amplitudes():
     d = traj.disturbance_values
     assert d.tobytes() == dist.sample(3, 2000).tobytes()
     assert np.abs(d[:, 0]).max() > 1.5 and np.abs(d[:, 1]).max() <= 0.5
-    r = np.random.Generator(np.random.Philox(key=3)).random((2000, 2))
+    r = np.random.default_rng(3).random((2000, 2))
     np.testing.assert_allclose(d, np.column_stack([-2 + 4 * r[:, 0], -0.5 + 1.0 * r[:, 1]]),
                                rtol=0, atol=1e-15)
 
@@ -61,7 +61,7 @@ def test_control_redraw_holds_d_over_each_period():
     assert np.all(d == d[:, :1, :])
     np.testing.assert_array_equal(d[:, 0, :], dist.sample(seed, 200))
     np.testing.assert_array_equal(
-        d[:, 0, :], np.random.Generator(np.random.Philox(key=seed)).uniform(-10, 10, size=(200, 2)))
+        d[:, 0, :], np.random.default_rng(seed).uniform(-10, 10, size=(200, 2)))
     # ... and it differs from per-Euler redraw
     euler = simulate(paper_preset("fuzzy-fuzzy"), disturbance="uniform", seed=seed)
     assert euler.cost != traj.cost

@@ -219,9 +219,8 @@ def test_disturbed_episode_matches_kernel(disturbance: Disturbance, integrator: 
     )
     traj = res.trajectory(0)
     env = FlexibleJointEnv(reference="sine", disturbance=disturbance, integrator=integrator)
-    obs, _ = env.reset(seed=0)
-    # the kernel's stream of seed s is Generator(Philox(key=s)); draws are made in its order
-    env.np_random = np.random.Generator(np.random.Philox(key=seed))
+    # Gymnasium's np_random(seed) is default_rng(seed), the kernel's stream; draws in its order
+    obs, _ = env.reset(seed=seed)
     states = [obs[:4]]
     total = 0.0
     for _ in range(200):

@@ -181,7 +181,7 @@ def reference_episode(
 def numpy_uniform(seed: int, n: int, a1: float = 10.0, a2: float | None = None) -> np.ndarray:
     """The disturbance stream drawn with NumPy itself: ``n`` rows of ``(d1, d2)``."""
     a2 = a1 if a2 is None else a2
-    rng = np.random.Generator(np.random.Philox(key=seed))
+    rng = np.random.default_rng(seed)
     if a1 == a2:
         return rng.uniform(-a1, a1, size=(n, 2))
     return rng.uniform([-a1, -a2], [a1, a2], size=(n, 2))
@@ -428,3 +428,17 @@ def test_rk4_nearly_conserves_energy():
     np.testing.assert_allclose(energy, energy[0] * r2 ** n, rtol=1e-9)
     assert abs(energy[-1] / energy[0] - 1.0) < 1e-4
     assert np.max(np.abs(momentum)) < 1e-9
+
+
+# ---- the serial and parallel batch kernels must stay distinct -------------------------
+
+def _cache_index(dispatcher) -> str | None:
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    return getattr(cache_file, "_index_path", None)
+
+
+def test_serial_and_parallel_kernels_do_not_share_a_cache_entry():
+    from flexjoint.kernel import run_batch, run_batch_serial
+
+    a, b = _cache_index(run_batch), _cache_index(run_batch_serial)
+    assert a is None or b is None or a != b

@@ -128,10 +128,6 @@ def test_sine_has_no_step_metrics():
     assert m.final_error is not None and m.final_error >= 0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "metrics.py compute_metrics / simulate.py BatchResult.trajectory measure the step response "
-    "over t < duration, not t < min(duration, switch_time): once the step reference has "
-    "returned to 0 the link follows it and the settling time becomes None"))
 @pytest.mark.parametrize(("reference", "config"), [
     (Reference("step"), SimConfig(duration=20.0)),
     (Reference("step", switch_time=5.0), SimConfig()),

@@ -1,12 +1,13 @@
-"""Compiled reproduction of NumPy's Philox4x64-10 bit generator (internal).
+"""Compiled reproduction of ``numpy.random.default_rng(seed)`` (internal).
 
-``numpy.random.Generator(numpy.random.Philox(key=seed))`` is the disturbance stream
-of an episode. Building a NumPy generator costs tens of microseconds, more than a
-whole compiled episode, so the kernel draws from this bit-exact copy instead; the
-tests compare the two streams value for value.
+The disturbance stream of an episode is ``numpy.random.default_rng(seed)``, that is
+``Generator(PCG64(SeedSequence(seed)))``. Building a NumPy generator costs tens of
+microseconds — more than a whole compiled episode — so the kernel draws from this
+bit-exact copy: NumPy's ``SeedSequence`` entropy mixing for a non-negative integer
+seed, PCG64 (128-bit LCG, XSL-RR output) and ``random()`` = ``(next64 >> 11) · 2⁻⁵³``.
+The tests compare the two streams value for value.
 
-State layout (``uint64[11]``): counter ``[0:4]``, key ``[4:6]``, buffer ``[6:10]``,
-buffer position ``[10]`` — as NumPy's ``philox_state``.
+State layout (``uint64[4]``): PCG64 state high/low words, increment high/low words.
 """
 
 from __future__ import annotations
@@ -15,88 +16,137 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = ["STATE_SIZE", "pcg64_double", "pcg64_doubles", "pcg64_seed"]
+
+STATE_SIZE = 4
+
 _M32 = np.uint64(0xFFFFFFFF)
 _S32 = np.uint64(32)
+_S16 = np.uint64(16)
 _S11 = np.uint64(11)
+_S58 = np.uint64(58)
+_C63 = np.uint64(63)
+_C64 = np.uint64(64)
 _ONE = np.uint64(1)
 _ZERO = np.uint64(0)
-_MUL0 = np.uint64(0xD2E7470EE14C6C93)
-_MUL1 = np.uint64(0xCA5A826395121157)
-_W0 = np.uint64(0x9E3779B97F4A7C15)
-_W1 = np.uint64(0xBB67AE8584CAA73B)
+# numpy/random/bit_generator.pyx (SeedSequence)
+_INIT_A = np.uint64(0x43B0D7E5)
+_MULT_A = np.uint64(0x931E8875)
+_INIT_B = np.uint64(0x8B51F9DD)
+_MULT_B = np.uint64(0x58F38DED)
+_MIX_MULT_L = np.uint64(0xCA01F9DD)
+_MIX_MULT_R = np.uint64(0x4973F715)
+# PCG_DEFAULT_MULTIPLIER_128
+_MUL_HI = np.uint64(2549297995355413924)
+_MUL_LO = np.uint64(4865540595714422341)
 _INV53 = 1.0 / 9007199254740992.0
-_ROUNDS = 10
-STATE_SIZE = 11
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _mulhilo(a: np.uint64, b: np.uint64) -> tuple[np.uint64, np.uint64]:  # pragma: no cover
+def _mulhi(a: np.uint64, b: np.uint64) -> np.uint64:  # pragma: no cover - compiled
     a_lo = a & _M32
     a_hi = a >> _S32
     b_lo = b & _M32
     b_hi = b >> _S32
-    p_ll = a_lo * b_lo
     p_lh = a_lo * b_hi
     p_hl = a_hi * b_lo
-    p_hh = a_hi * b_hi
-    mid = (p_ll >> _S32) + (p_lh & _M32) + (p_hl & _M32)
-    hi = p_hh + (p_lh >> _S32) + (p_hl >> _S32) + (mid >> _S32)
-    return hi, a * b
+    mid = ((a_lo * b_lo) >> _S32) + (p_lh & _M32) + (p_hl & _M32)
+    return a_hi * b_hi + (p_lh >> _S32) + (p_hl >> _S32) + (mid >> _S32)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _hashmix(value: np.uint64, h: np.uint64) -> tuple[np.uint64, np.uint64]:  # pragma: no cover
+    """SeedSequence's hashmix on 32-bit words; returns ``(value, new hash constant)``."""
+    value = (value ^ h) & _M32
+    h = (h * _MULT_A) & _M32
+    value = (value * h) & _M32
+    value ^= value >> _S16
+    return value, h
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mix(x: np.uint64, y: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    result = ((_MIX_MULT_L * x) - (_MIX_MULT_R * y)) & _M32
+    return result ^ (result >> _S16)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _step(state: NDArray[np.uint64]) -> None:  # pragma: no cover - compiled
+    """``state = state * MULT + inc`` modulo 2**128."""
+    sh, sl = state[0], state[1]
+    lo = sl * _MUL_LO
+    hi = _mulhi(sl, _MUL_LO) + sh * _MUL_LO + sl * _MUL_HI
+    lo2 = lo + state[3]
+    carry = _ONE if lo2 < lo else _ZERO
+    state[0] = hi + state[2] + carry
+    state[1] = lo2
 
 
 @numba.njit(cache=True, nogil=True)
-def philox_init(state: NDArray[np.uint64], seed: np.uint64) -> None:  # pragma: no cover
-    """Set ``state`` to ``Philox(key=seed)`` with a zero counter (NumPy's initial state)."""
+def pcg64_seed(state: NDArray[np.uint64], seed: np.uint64) -> None:  # pragma: no cover
+    """Set ``state`` to that of ``numpy.random.default_rng(seed)`` (``seed`` < 2**64)."""
+    # SeedSequence(seed): entropy as little-endian 32-bit words ([0] for seed 0).
+    words = np.zeros(2, dtype=np.uint64)
+    words[0] = seed & _M32
+    words[1] = seed >> _S32
+    n_words = 2 if words[1] != _ZERO else 1
+    pool = np.zeros(4, dtype=np.uint64)
+    h = _INIT_A
     for i in range(4):
-        state[i] = _ZERO
-    state[4] = seed
-    state[5] = _ZERO
-    state[10] = np.uint64(4)
+        pool[i], h = _hashmix(words[i] if i < n_words else _ZERO, h)
+    for i_src in range(4):
+        for i_dst in range(4):
+            if i_src != i_dst:
+                v, h = _hashmix(pool[i_src], h)
+                pool[i_dst] = _mix(pool[i_dst], v)
+    # generate_state(4, uint64): 8 32-bit words, paired little-endian.
+    out = np.zeros(8, dtype=np.uint64)
+    hb = _INIT_B
+    for i in range(8):
+        v = pool[i % 4] ^ hb
+        hb = (hb * _MULT_B) & _M32
+        v = (v * hb) & _M32
+        v ^= v >> _S16
+        out[i] = v
+    s_hi = out[0] | (out[1] << _S32)
+    s_lo = out[2] | (out[3] << _S32)
+    i_hi = out[4] | (out[5] << _S32)
+    i_lo = out[6] | (out[7] << _S32)
+    # pcg_setseq_128_srandom_r(initstate = (s_hi, s_lo), initseq = (i_hi, i_lo))
+    state[2] = (i_hi << _ONE) | (i_lo >> _C63)
+    state[3] = (i_lo << _ONE) | _ONE
+    state[0] = _ZERO
+    state[1] = _ZERO
+    _step(state)
+    lo = state[1] + s_lo
+    carry = _ONE if lo < state[1] else _ZERO
+    state[0] = state[0] + s_hi + carry
+    state[1] = lo
+    _step(state)
 
 
-@numba.njit(cache=True, nogil=True)
-def philox_next64(state: NDArray[np.uint64]) -> np.uint64:  # pragma: no cover
-    """Next 64-bit output of the stream."""
-    pos = state[10]
-    if pos < np.uint64(4):
-        state[10] = pos + _ONE
-        return state[6 + int(pos)]
-    state[0] += _ONE
-    if state[0] == _ZERO:
-        state[1] += _ONE
-        if state[1] == _ZERO:
-            state[2] += _ONE
-            if state[2] == _ZERO:
-                state[3] += _ONE
-    c0, c1, c2, c3 = state[0], state[1], state[2], state[3]
-    k0, k1 = state[4], state[5]
-    for r in range(_ROUNDS):
-        if r > 0:
-            k0 = k0 + _W0
-            k1 = k1 + _W1
-        hi0, lo0 = _mulhilo(_MUL0, c0)
-        hi1, lo1 = _mulhilo(_MUL1, c2)
-        c0, c1, c2, c3 = hi1 ^ c1 ^ k0, lo1, hi0 ^ c3 ^ k1, lo0
-    state[6] = c0
-    state[7] = c1
-    state[8] = c2
-    state[9] = c3
-    state[10] = _ONE
-    return c0
+@numba.njit(cache=True, nogil=True, inline="always")
+def pcg64_next64(state: NDArray[np.uint64]) -> np.uint64:  # pragma: no cover - compiled
+    """Next 64-bit output (XSL-RR of the stepped state)."""
+    _step(state)
+    hi = state[0]
+    v = hi ^ state[1]
+    rot = hi >> _S58
+    return (v >> rot) | (v << ((_C64 - rot) & _C63))
 
 
-@numba.njit(cache=True, nogil=True)
-def philox_double(state: NDArray[np.uint64]) -> float:  # pragma: no cover
+@numba.njit(cache=True, nogil=True, inline="always")
+def pcg64_double(state: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
     """Next double in [0, 1), as ``Generator.random()``."""
-    return float(philox_next64(state) >> _S11) * _INV53
+    return float(pcg64_next64(state) >> _S11) * _INV53
 
 
 @numba.njit(cache=True)
-def philox_doubles(seed: np.uint64, n: int) -> NDArray[np.float64]:  # pragma: no cover
-    """The first ``n`` doubles of stream ``seed`` (used by the tests)."""
+def pcg64_doubles(seed: np.uint64, n: int) -> NDArray[np.float64]:  # pragma: no cover
+    """The first ``n`` doubles of ``default_rng(seed).random(n)`` (used by the tests)."""
     state = np.empty(STATE_SIZE, dtype=np.uint64)
-    philox_init(state, seed)
+    pcg64_seed(state, seed)
     out = np.empty(n)
     for i in range(n):
-        out[i] = philox_double(state)
+        out[i] = pcg64_double(state)
     return out

@@ -193,7 +193,8 @@ class ControllerSpec:
 
     def to_array(self) -> NDArray[np.float64]:
         """Pack into the kernel's gain vector (:data:`GAIN_FIELDS`); unused slots are 0."""
-        return np.array([self.flat().get(k, 0.0) for k in GAIN_FIELDS], dtype=np.float64)
+        flat = self.flat()
+        return np.array([flat.get(k, 0.0) for k in GAIN_FIELDS], dtype=np.float64)
 
     def flat(self) -> dict[str, float]:
         """Set gains keyed by :data:`GAIN_FIELDS` names (e.g. ``flr1_kp_l``)."""

@@ -10,8 +10,8 @@
 * ``sine`` — ``d_i = A_i sin(2π f t + φ)``.
 * ``pulse`` — ``d = (A1, A2)`` for ``t0 <= t < t0 + width``, else 0 (an impulse-like kick).
 
-Random draws come from one stream per episode, ``numpy.random.Generator(
-numpy.random.Philox(key=seed))``, two doubles per draw (``d1`` then ``d2``), mapped
+Random draws come from one stream per episode, ``numpy.random.default_rng(seed)``
+(PCG64 seeded through ``SeedSequence(seed)``), two doubles per draw (``d1`` then ``d2``), mapped
 as ``-A + (A - (-A)) r`` exactly as ``Generator.uniform(-A, A)`` maps them. The
 kernel reproduces that stream bit for bit (see :mod:`flexjoint._rng` and
 ``tests/test_disturbances.py``), so :meth:`Disturbance.sample` gives the very numbers
@@ -135,8 +135,8 @@ class Disturbance:
     def sample(self, seed: int, n_draws: int) -> NDArray[np.float64]:
         """The first ``n_draws`` random draws ``(d1, d2)`` of episode ``seed`` (``uniform``).
 
-        Equals what the kernel uses; computed with NumPy's own Philox generator.
+        Equals what the kernel uses; computed with NumPy's own ``default_rng``.
         """
         a1, a2 = self.amplitudes
-        rng = np.random.Generator(np.random.Philox(key=int(seed)))
+        rng = np.random.default_rng(int(seed))
         return rng.uniform(low=[-a1, -a2], high=[a1, a2], size=(n_draws, 2))

@@ -190,9 +190,9 @@ class FlexibleJointEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     disturbance draws ``np_random.uniform(-A, A)`` for ``(d1, d2)`` at every Euler step
     (a ``(10, 2)`` block per control step), or once per control step with
     ``redraw="control"``; deterministic disturbances (``step``, ``sine``, ``pulse``)
-    are evaluated at the Euler times ``j dt``. The draws are made in the kernel's order,
-    so setting ``env.unwrapped.np_random = numpy.random.Generator(numpy.random.Philox(
-    key=s))`` right after ``reset()`` reproduces the disturbance of
+    are evaluated at the Euler times ``j dt``. Gymnasium seeds ``np_random`` exactly as
+    ``numpy.random.default_rng(s)``, the kernel's stream for seed ``s``, and the draws are
+    made in the kernel's order: ``reset(seed=s)`` reproduces the disturbance of
     ``simulate(..., seed=s)`` bit for bit.
 
     ## Arguments

@@ -26,7 +26,7 @@ import numpy as np
 from numba import prange
 from numpy.typing import NDArray
 
-from ._rng import STATE_SIZE, philox_double, philox_init
+from ._rng import STATE_SIZE, pcg64_double, pcg64_seed
 from .controllers import control_law
 from .plant import plant_rhs
 from .references import reference_value
@@ -141,7 +141,7 @@ def _episode(
     uniform = kind == 1
     per_control = dist[3] != 0.0
     if uniform:
-        philox_init(rng, seed)
+        pcg64_seed(rng, seed)
     a1, a2 = dist[1], dist[2]
     w1, w2 = a1 - (-a1), a2 - (-a2)
     tc = spc * dt
@@ -165,19 +165,19 @@ def _episode(
             rec_c[n, 4], rec_c[n, 5], rec_c[n, 6] = u, dkp1, dkd1
             rec_c[n, 7], rec_c[n, 8] = dkp2, dkd2
         if uniform and per_control:
-            d1 = -a1 + w1 * philox_double(rng)
-            d2 = -a2 + w2 * philox_double(rng)
+            d1 = -a1 + w1 * pcg64_double(rng)
+            d2 = -a2 + w2 * pcg64_double(rng)
         for _ in range(spc):
             if uniform:
                 if not per_control:
-                    d1 = -a1 + w1 * philox_double(rng)
-                    d2 = -a2 + w2 * philox_double(rng)
+                    d1 = -a1 + w1 * pcg64_double(rng)
+                    d2 = -a2 + w2 * pcg64_double(rng)
             elif kind != 0:
                 d1, d2 = _deterministic_disturbance(j * dt, dist)
             y1, y2, y3, y4 = _step(x1, x2, x3, x4, u, d1, d2, p, dt, integrator)
             if record:
                 rec_d[j, 0], rec_d[j, 1] = d1, d2
-            if _bad(y1, y2, y3, y4, limit) or not math.isfinite(u):
+            if _bad(y1, y2, y3, y4, limit):
                 final[0], final[1], final[2], final[3] = x1, x2, x3, x4
                 return math.inf, True, n + 1, j + 1
             x1, x2, x3, x4 = y1, y2, y3, y4
@@ -188,7 +188,8 @@ def _episode(
     return cost, False, n_control, j + 1
 
 
-def _batch(
+@numba.njit(cache=True, nogil=True, parallel=True)
+def run_batch(
     modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
     dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],
     ref: NDArray[np.float64], dist: NDArray[np.float64],
@@ -197,6 +198,12 @@ def _batch(
     cost: NDArray[np.float64], diverged: NDArray[np.bool_], n_done: NDArray[np.int64],
     n_states: NDArray[np.int64], final: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
+    """Run ``B = len(modes)`` episodes, spread over Numba's threads; outputs in place.
+
+    Episode ``b`` uses ``modes[b]``, ``gains[b]``, ``plants[b]``, ``x0[b]`` and the
+    disturbance stream ``default_rng(seeds[b])``; with ``record`` its trajectory goes
+    to ``rec_x[b]`` (states), ``rec_c[b]`` (:data:`CONTROL_SIGNALS`) and ``rec_d[b]``.
+    """
     rmul = 1 if record else 0
     for b in prange(modes.shape[0]):
         r = b * rmul
@@ -210,7 +217,25 @@ def _batch(
         n_states[b] = ns
 
 
-#: Parallel batch kernel (episodes spread over Numba's threads).
-run_batch = numba.njit(cache=True, nogil=True, parallel=True)(_batch)
-#: The same kernel on the calling thread only.
-run_batch_serial = numba.njit(cache=True, nogil=True)(_batch)
+@numba.njit(cache=True, nogil=True)
+def run_batch_serial(
+    modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
+    dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],
+    ref: NDArray[np.float64], dist: NDArray[np.float64],
+    dt: float, spc: int, n_control: int, integrator: int, limit: float, record: bool,
+    rec_x: NDArray[np.float64], rec_c: NDArray[np.float64], rec_d: NDArray[np.float64],
+    cost: NDArray[np.float64], diverged: NDArray[np.bool_], n_done: NDArray[np.int64],
+    n_states: NDArray[np.int64], final: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """:func:`run_batch` on the calling thread only (its own compiled function and cache entry)."""
+    rmul = 1 if record else 0
+    for b in range(modes.shape[0]):
+        r = b * rmul
+        c, dv, nd, ns = _episode(
+            modes[b], gains[b], plants[b], dom, x0[b], seeds[b], ref, dist,
+            dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[b],
+        )
+        cost[b] = c
+        diverged[b] = dv
+        n_done[b] = nd
+        n_states[b] = ns

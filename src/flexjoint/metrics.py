@@ -6,7 +6,7 @@
   (and by ``t_n`` for ITAE): ``IAE = Tc Σ|e1|`` (rad·s), ``ISE = Tc Σ e1²`` (rad²·s),
   ``ITAE = Tc Σ t_n |e1|`` (rad·s²).
 * ``overshoot_pct``, ``settling_time_s`` — step metrics on the link angle sampled on
-  the Euler grid for ``t < T`` against the step's target: overshoot
+  the Euler grid while the step is on (``t < min(T, t_switch)``) against its target: overshoot
   ``100 max(0, (max x1 - target) / |target - x1(0)|)`` (sign-adjusted for a negative step)
   and the 2 % settling time (the first time after which ``|x1 - target|`` stays within
   2 % of the step size). ``None`` when the reference is not a step, the step has zero
@@ -95,7 +95,8 @@ def compute_metrics(
 ) -> Metrics:
     """Compute :class:`Metrics` from recorded signals.
 
-    ``step`` is ``(target, initial)`` for a step reference, else None.
+    ``step`` is ``(target, initial)`` for a step reference, else None; step metrics use
+    the samples with ``t < duration`` (pass ``min(T, t_switch)``).
     """
     if diverged:
         return Metrics(math.inf, True, math.inf, math.inf, math.inf, None, None, None,

@@ -332,12 +332,14 @@ class BatchResult:
         t_control: NDArray[np.float64] = np.arange(nc, dtype=np.float64) * cfg.control_period
         plant = PlantParams(**dict(zip(PLANT_FIELDS, self.plants[b].tolist(), strict=True)))
         step = None
+        horizon = cfg.duration
         if self.reference.kind == "step":
             step = (self.reference.amplitude, float(self.x0[b, 0]))
+            horizon = min(cfg.duration, self.reference.switch_time)
         metrics = compute_metrics(
             cost=float(self.cost[b]), diverged=bool(self.diverged[b]),
             control_period=cfg.control_period, t_control=t_control, e1=sig["e1"], u=sig["u"],
-            t=t, x1=self.states[b, :ns, 0], step=step, duration=cfg.duration,
+            t=t, x1=self.states[b, :ns, 0], step=step, duration=horizon,
         )
         return Trajectory(
             controller=spec, reference=self.reference, disturbance=self.disturbance,
@@ -388,7 +390,7 @@ def simulate_batch(
         Initial states; zero by default.
     seeds : int or array_like of int, shape (B,)
         Disturbance seeds in [0, 2**63 - 1] (episode ``b`` draws from
-        ``Generator(Philox(key=seeds[b]))``).
+        ``numpy.random.default_rng(seeds[b])``).
     reference, disturbance : str or object
         Reference and disturbance models.
     config : SimConfig, optional
@@ -442,11 +444,12 @@ def simulate_batch(
         raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(lengths)}")
     B = lengths.pop() if lengths else 1
     modes = np.array([CONTROLLERS.index(n) for n in names], dtype=np.int64)
-    modes = np.ascontiguousarray(np.broadcast_to(modes, (B,)))
-    g = np.ascontiguousarray(np.broadcast_to(g, (B, N_GAINS)))
-    plants = np.ascontiguousarray(np.broadcast_to(plants, (B, len(PLANT_FIELDS))))
-    x0a = np.ascontiguousarray(np.broadcast_to(x0a, (B, 4)))
-    seed_arr = np.ascontiguousarray(np.broadcast_to(seed_arr, (B,)))
+    # Fresh, writable, C-contiguous copies: one compiled kernel signature for every call.
+    modes = np.array(np.broadcast_to(modes, (B,)), dtype=np.int64, order="C")
+    g = np.array(np.broadcast_to(g, (B, N_GAINS)), dtype=np.float64, order="C")
+    plants = np.array(np.broadcast_to(plants, (B, len(PLANT_FIELDS))), dtype=np.float64, order="C")
+    x0a = np.array(np.broadcast_to(x0a, (B, 4)), dtype=np.float64, order="C")
+    seed_arr = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
     names_b = tuple(names) if len(names) == B else tuple(names * B)
 
     n_control, spc, n_steps = cfg.n_control, cfg.steps_per_control, cfg.n_steps

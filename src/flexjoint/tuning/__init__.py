@@ -1,0 +1,79 @@
+"""Tuning framework (SPEC.md §5): search spaces, objective, ask/tell tuners, studies, pipelines.
+
+* :class:`SearchSpace`, :func:`default_space`, :func:`flr_space` — what is tuned.
+* :class:`Objective` — cost ``J`` of an episode (or the mean of ``R``) with a finite
+  penalty for divergence; :func:`episode_seeds` — the documented seed rule.
+* :class:`Tuner` and the registry (:func:`make_tuner`, :func:`register_tuner`):
+  ``paper`` (bayes_opt GP-UCB, κ = 2.576, 5 random points), ``random``, ``tpe`` and
+  ``cmaes`` (Optuna, optional), ``de`` (SciPy differential evolution, global reference).
+* :class:`Study` / :func:`run_study` — the loop with SQLite storage, resume, progress,
+  Ctrl-C; :class:`StudyResult`; :func:`load_study`, :func:`export_csv`.
+* :func:`tune_paper_protocol` — stage 1 → stage 2 and the ablations.
+* :func:`convergence_data`, :func:`plot_convergence` — best cost so far vs episode.
+
+See ``docs/tuning.md``.
+"""
+
+from __future__ import annotations
+
+from .convergence import ConvergenceData, convergence_data, plot_convergence
+from .objective import (
+    DEFAULT_PENALTY_PER_SAMPLE,
+    NOISE_MODES,
+    EpisodeOutcome,
+    Objective,
+    episode_seeds,
+    tuner_seed,
+)
+from .pipelines import PROTOCOL_STUDIES, ProtocolResult, tune_paper_protocol
+from .space import DEFAULT_BOUNDS, STAGE1_GAINS, SearchSpace, controller_parameters, default_space, flr_space
+from .study import SCHEMA_VERSION, Study, StudyResult, export_csv, load_study, run_study
+from .tuners import (
+    DEFAULT_TUNER,
+    TUNERS,
+    DETuner,
+    OptunaTuner,
+    PaperTuner,
+    RandomTuner,
+    Tuner,
+    available_tuners,
+    make_tuner,
+    register_tuner,
+)
+
+__all__ = [
+    "DEFAULT_BOUNDS",
+    "DEFAULT_PENALTY_PER_SAMPLE",
+    "DEFAULT_TUNER",
+    "NOISE_MODES",
+    "PROTOCOL_STUDIES",
+    "SCHEMA_VERSION",
+    "STAGE1_GAINS",
+    "TUNERS",
+    "ConvergenceData",
+    "DETuner",
+    "EpisodeOutcome",
+    "Objective",
+    "OptunaTuner",
+    "PaperTuner",
+    "ProtocolResult",
+    "RandomTuner",
+    "SearchSpace",
+    "Study",
+    "StudyResult",
+    "Tuner",
+    "available_tuners",
+    "controller_parameters",
+    "convergence_data",
+    "default_space",
+    "episode_seeds",
+    "export_csv",
+    "flr_space",
+    "load_study",
+    "make_tuner",
+    "plot_convergence",
+    "register_tuner",
+    "run_study",
+    "tune_paper_protocol",
+    "tuner_seed",
+]

@@ -1,0 +1,146 @@
+"""``flexjoint tune`` (SPEC.md §8): arguments and runner.
+
+The main CLI (:mod:`flexjoint.cli`) calls :func:`add_tune_arguments` and
+:func:`run_tune`; ``python -m flexjoint.tuning.cli ARGS`` runs the same command
+stand-alone. ``--json`` prints one strict JSON object on standard output with
+``best_cost, best_params, episodes, unstable_episodes, wall_time_s`` (and more keys).
+Bad input raises :class:`~flexjoint.errors.FlexjointError` (exit status 2 in the main
+CLI). Ctrl-C saves everything, prints ``interrupted; rerun the same command to resume``
+on standard error and returns 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from ..errors import ConfigError, FlexjointError
+
+__all__ = ["add_tune_arguments", "main", "run_tune"]
+
+
+def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``tune`` options to ``parser``."""
+    from ..controllers import CONTROLLERS
+    from ..disturbances import DISTURBANCES
+    from ..references import REFERENCES
+    from .objective import NOISE_MODES
+    from .tuners import DEFAULT_TUNER, available_tuners
+
+    p = parser
+    p.add_argument("--controller", required=True, choices=CONTROLLERS, help="controller to tune")
+    p.add_argument("--study", required=True, metavar="PATH",
+                   help="SQLite study file; an existing study there is resumed")
+    p.add_argument("--budget", type=int, default=150, help="episodes in total (default 150)")
+    p.add_argument("--seed", type=int, default=0, help="study seed, 0 … 2**63-1 (default 0)")
+    p.add_argument("--tuner", default=DEFAULT_TUNER, metavar="NAME",
+                   help=f"one of {', '.join(available_tuners())} (default {DEFAULT_TUNER})")
+    p.add_argument("--tuner-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="tuner option (VALUE read as JSON, else as text); repeatable")
+    p.add_argument("--disturbance", default="none", choices=DISTURBANCES,
+                   help="disturbance during tuning (the paper's: uniform)")
+    p.add_argument("--amplitude", type=float, default=None, help="disturbance amplitude, rad/s² (default 10)")
+    p.add_argument("--redraw", default="euler", choices=("euler", "control"),
+                   help="uniform disturbance: redraw every Euler step or every control step")
+    p.add_argument("--reference", default="step", choices=REFERENCES, help="reference (default step)")
+    p.add_argument("--repeats", type=int, default=1, metavar="R",
+                   help="episodes averaged per parameter set (default 1)")
+    p.add_argument("--noise", default="fresh", choices=NOISE_MODES,
+                   help="fresh disturbance seeds per episode, or common random numbers")
+    p.add_argument("--penalty", type=float, default=None,
+                   help="cost told for a diverged episode, rad (default 50 × control steps)")
+    p.add_argument("--space", default=None, metavar="FILE.toml",
+                   help="search-space file: [bounds] name = [lo, hi], [fixed] name = value")
+    p.add_argument("--fix-gains", default=None, metavar="paper|FILE.toml",
+                   help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper)")
+    p.add_argument("--export", default=None, metavar="CSV", help="write every episode to a CSV file")
+    p.add_argument("--gains-out", default=None, metavar="FILE.toml",
+                   help="write the best gains in the --gains TOML format")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _tuner_options(items: Sequence[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--tuner-option needs KEY=VALUE, got {item!r}")
+        try:
+            value: Any = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        out[key.strip()] = value
+    return out
+
+
+def run_tune(args: argparse.Namespace) -> int:
+    """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
+    from ..controllers import load_gains
+    from ..disturbances import Disturbance
+    from .space import STAGE1_GAINS, SearchSpace, default_space
+    from .study import Study
+
+    controller = args.controller
+    space = (SearchSpace.from_toml(args.space, controller) if args.space
+             else default_space(controller))
+    if args.fix_gains is not None:
+        if controller == "single-pd":
+            raise ConfigError("--fix-gains fixes kp1, kd1, kp2, kd2; single-pd has none of them")
+        spec = load_gains(args.fix_gains, "pd-pd")
+        space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
+    dkw: dict[str, Any] = {"kind": args.disturbance, "redraw": args.redraw}
+    if args.amplitude is not None:
+        dkw["amplitude"] = args.amplitude
+    dist = Disturbance(**dkw)
+    for name in ("export", "gains_out"):
+        target = getattr(args, name)
+        if target is not None and Path(target).is_dir():
+            raise ConfigError(f"--{name.replace('_', '-')} {target!r} is a directory; give a file path")
+    with Study(
+        args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
+        disturbance=dist, reference=args.reference, repeats=args.repeats, noise=args.noise,
+        penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option),
+    ) as study:
+        result = study.run(progress=not args.no_progress)
+    if args.export:
+        result.to_csv(args.export)
+    if args.gains_out and result.best_spec is not None:
+        Path(args.gains_out).write_text(result.to_toml(), encoding="utf-8")
+    if args.json:
+        out = result.to_dict()
+        if result.best_spec is not None:
+            out["gains"] = result.best_spec.to_mapping()
+        print(json.dumps(out, allow_nan=False))
+    else:
+        print(result.summary())
+        if args.export:
+            print(f"  wrote {args.export}")
+    if result.interrupted:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise ConfigError(f"{message} (see '{self.prog} --help')")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Stand-alone ``tune`` command (``python -m flexjoint.tuning.cli``)."""
+    try:
+        parser = _Parser(prog="flexjoint tune", description="Tune a controller in a resumable study.")
+        add_tune_arguments(parser)
+        return run_tune(parser.parse_args(argv))
+    except FlexjointError as exc:
+        print(f"flexjoint: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,385 @@
+"""Search spaces (SPEC.md §5): which gains a study tunes, over which box, and which are fixed.
+
+A :class:`SearchSpace` names a controller, the **free** parameters with their bounds
+(``lower < upper``) and the **fixed** parameters with their values. Parameter names are
+:data:`flexjoint.controllers.GAIN_FIELDS` names (``kp1``, ``flr1_kp_l``, …); together the
+free and fixed parameters must be exactly the gains the controller uses.
+
+Defaults (:func:`default_space`), from SPEC.md §5:
+
+===========================  ===================  =========================================
+parameter                    default box          note
+===========================  ===================  =========================================
+``kp1``, ``kp2``             [0, 150]             cascaded PD (stage 1)
+``kd1``, ``kd2``             [0, 30]              cascaded PD (stage 1)
+``flrN_kp_l``                [0.1, 20]            Δkp NB singleton (stage 2, ablations)
+``flrN_kp_u``                [-20, -0.1]          Δkp PB singleton
+``flrN_kd_l``                [0.1, 5]             Δkd NB singleton
+``flrN_kd_u``                [-5, -0.1]           Δkd PB singleton
+``kp``                       [0, 150]             single PD
+``kd``                       [0, 30]              single PD
+===========================  ===================  =========================================
+
+Examples
+--------
+>>> from flexjoint.tuning import default_space, flr_space
+>>> default_space("pd-pd").names
+('kp1', 'kd1', 'kp2', 'kd2')
+>>> s = flr_space("fuzzy-fuzzy", {"kp1": 52.19, "kd1": 10.18, "kp2": 144.5, "kd2": 8.636})
+>>> s.dim, s.fixed["kp1"]
+(8, 52.19)
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomllib
+from numpy.typing import NDArray
+
+from .._validate import as_real, check_keys
+from ..controllers import GAIN_FIELDS, ControllerSpec, controller_mode
+from ..errors import ConfigError
+
+__all__ = [
+    "DEFAULT_BOUNDS",
+    "STAGE1_GAINS",
+    "SearchSpace",
+    "controller_parameters",
+    "default_space",
+    "flr_space",
+]
+
+#: Default box of every parameter (SPEC.md §5).
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "kp1": (0.0, 150.0),
+    "kd1": (0.0, 30.0),
+    "kp2": (0.0, 150.0),
+    "kd2": (0.0, 30.0),
+    **{
+        f"flr{i}_{g}_{side}": box
+        for i in (1, 2)
+        for g, lo_box, hi_box in (
+            ("kp", (0.1, 20.0), (-20.0, -0.1)),
+            ("kd", (0.1, 5.0), (-5.0, -0.1)),
+        )
+        for side, box in (("l", lo_box), ("u", hi_box))
+    },
+    "kp": (0.0, 150.0),
+    "kd": (0.0, 30.0),
+}
+
+#: The cascaded-PD gains that stage 2 and the ablations fix to stage 1's result.
+STAGE1_GAINS: tuple[str, ...] = ("kp1", "kd1", "kp2", "kd2")
+
+
+def controller_parameters(controller: str) -> tuple[str, ...]:
+    """The :data:`GAIN_FIELDS` names a controller uses, in :data:`GAIN_FIELDS` order.
+
+    Examples
+    --------
+    >>> controller_parameters("fuzzy-pd")
+    ('kp1', 'kd1', 'kp2', 'kd2', 'flr1_kp_l', 'flr1_kp_u', 'flr1_kd_l', 'flr1_kd_u')
+    """
+    controller_mode(controller)
+    need: list[str] = []
+    for f in ControllerSpec.required_fields(controller):
+        if f.startswith("flr"):
+            need += [f"{f}_kp_l", f"{f}_kp_u", f"{f}_kd_l", f"{f}_kd_u"]
+        else:
+            need.append(f)
+    return tuple(n for n in GAIN_FIELDS if n in need)
+
+
+def _ordered(names: Sequence[str] | Mapping[str, Any]) -> list[str]:
+    return [n for n in GAIN_FIELDS if n in names]
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """A controller's search box.
+
+    Parameters
+    ----------
+    controller : str
+        One of :data:`flexjoint.controllers.CONTROLLERS`.
+    bounds : mapping of str to (float, float)
+        Free parameters and their ``(lower, upper)`` bounds, ``lower < upper``, finite.
+    fixed : mapping of str to float, optional
+        Parameters held at a value (e.g. stage 1's gains during stage 2).
+
+    Raises
+    ------
+    ConfigError
+        If a name is not a gain of the controller, a gain is missing, a name is both
+        free and fixed, a bound pair is not ``lower < upper``, or nothing is free.
+
+    Notes
+    -----
+    Free parameters are kept in :data:`GAIN_FIELDS` order whatever order they are given
+    in; tuners see them in that order.
+    """
+
+    controller: str
+    bounds: Mapping[str, tuple[float, float]]
+    fixed: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        controller_mode(self.controller)
+        if not isinstance(self.bounds, Mapping) or not isinstance(self.fixed, Mapping):
+            raise ConfigError("search space bounds and fixed values must be mappings of names")
+        used = controller_parameters(self.controller)
+        for where, names in (("bounds", self.bounds), ("fixed parameters", self.fixed)):
+            unknown = [n for n in names if n not in GAIN_FIELDS]
+            if unknown:
+                raise ConfigError(
+                    f"unknown parameter(s) {', '.join(map(repr, unknown))} in search-space {where}; "
+                    f"names are gain names such as {', '.join(used)}"
+                )
+            unused = [n for n in names if n not in used]
+            if unused:
+                raise ConfigError(
+                    f"parameter(s) {', '.join(map(repr, unused))} are not used by controller "
+                    f"{self.controller!r}; it uses {', '.join(used)}"
+                )
+        both = [n for n in self.bounds if n in self.fixed]
+        if both:
+            raise ConfigError(f"parameter(s) {', '.join(map(repr, both))} are both free and fixed")
+        missing = [n for n in used if n not in self.bounds and n not in self.fixed]
+        if missing:
+            raise ConfigError(
+                f"controller {self.controller!r} needs bounds or fixed values for {', '.join(missing)}"
+            )
+        if not self.bounds:
+            raise ConfigError("the search space has no free parameter; leave at least one unfixed")
+        bounds: dict[str, tuple[float, float]] = {}
+        for n in _ordered(self.bounds):
+            pair = self.bounds[n]
+            if isinstance(pair, (str, bytes)) or not hasattr(pair, "__len__") or len(pair) != 2:
+                raise ConfigError(f"bounds of {n} must be a pair [lower, upper], got {pair!r}")
+            lo = as_real(f"lower bound of {n}", pair[0])
+            hi = as_real(f"upper bound of {n}", pair[1])
+            if not lo < hi:
+                raise ConfigError(
+                    f"bounds of {n} must have lower < upper, got [{lo}, {hi}]; "
+                    "to hold a parameter at one value, fix it instead"
+                )
+            bounds[n] = (lo, hi)
+        fixed = {n: as_real(f"fixed value of {n}", self.fixed[n]) for n in _ordered(self.fixed)}
+        object.__setattr__(self, "bounds", bounds)
+        object.__setattr__(self, "fixed", fixed)
+
+    # ----------------------------------------------------------------- views
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Free parameter names, in :data:`GAIN_FIELDS` order."""
+        return tuple(self.bounds)
+
+    @property
+    def dim(self) -> int:
+        """Number of free parameters."""
+        return len(self.bounds)
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        """Lower bounds of the free parameters, shape ``(dim,)``."""
+        return np.array([b[0] for b in self.bounds.values()], dtype=np.float64)
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        """Upper bounds of the free parameters, shape ``(dim,)``."""
+        return np.array([b[1] for b in self.bounds.values()], dtype=np.float64)
+
+    # ------------------------------------------------------------ conversion
+    def check_params(self, params: Mapping[str, float]) -> dict[str, float]:
+        """Validate a free-parameter dict (exact names, finite values); return it as floats."""
+        if set(params) != set(self.bounds):
+            extra = sorted(set(params) - set(self.bounds))
+            missing = sorted(set(self.bounds) - set(params))
+            raise ConfigError(
+                "parameters do not match the search space"
+                + (f"; unexpected {', '.join(extra)}" if extra else "")
+                + (f"; missing {', '.join(missing)}" if missing else "")
+            )
+        return {n: as_real(f"parameter {n}", params[n]) for n in self.bounds}
+
+    def contains(self, params: Mapping[str, float]) -> bool:
+        """Whether ``params`` lies inside the box (bounds included)."""
+        p = self.check_params(params)
+        return all(lo <= p[n] <= hi for n, (lo, hi) in self.bounds.items())
+
+    def to_vector(self, params: Mapping[str, float]) -> NDArray[np.float64]:
+        """Free parameters as a vector in :attr:`names` order."""
+        p = self.check_params(params)
+        return np.array([p[n] for n in self.bounds], dtype=np.float64)
+
+    def from_vector(self, x: Sequence[float] | NDArray[np.float64]) -> dict[str, float]:
+        """A free-parameter dict from a vector in :attr:`names` order."""
+        vals = np.asarray(x, dtype=np.float64).reshape(-1)
+        if vals.size != self.dim:
+            raise ConfigError(f"expected {self.dim} parameter values, got {vals.size}")
+        return {n: float(v) for n, v in zip(self.bounds, vals, strict=True)}
+
+    def full(self, params: Mapping[str, float]) -> dict[str, float]:
+        """Free and fixed parameters together, in :data:`GAIN_FIELDS` order."""
+        merged = {**self.fixed, **self.check_params(params)}
+        return {n: merged[n] for n in _ordered(merged)}
+
+    def spec(self, params: Mapping[str, float]) -> ControllerSpec:
+        """The :class:`~flexjoint.controllers.ControllerSpec` of a parameter set."""
+        return ControllerSpec.from_flat(self.controller, self.full(params))
+
+    def gains_array(self, params_list: Sequence[Mapping[str, float]]) -> NDArray[np.float64]:
+        """Packed kernel gains, shape ``(B, 14)``, unused slots 0."""
+        out = np.zeros((len(params_list), len(GAIN_FIELDS)), dtype=np.float64)
+        index = {n: i for i, n in enumerate(GAIN_FIELDS)}
+        for b, params in enumerate(params_list):
+            for n, v in self.full(params).items():
+                out[b, index[n]] = v
+        return out
+
+    # ------------------------------------------------------------- variants
+    def fix(self, values: Mapping[str, float] | ControllerSpec) -> SearchSpace:
+        """A copy with ``values`` moved from the free to the fixed parameters.
+
+        A :class:`ControllerSpec` contributes only the gains this space's controller uses.
+        """
+        if isinstance(values, ControllerSpec):
+            used = controller_parameters(self.controller)
+            vals = {k: v for k, v in values.flat().items() if k in used}
+        else:
+            vals = dict(values)
+        check_keys("fixed parameters", vals, controller_parameters(self.controller))
+        bounds = {n: b for n, b in self.bounds.items() if n not in vals}
+        fixed = {**self.fixed, **vals}
+        return SearchSpace(self.controller, bounds, fixed)
+
+    def with_bounds(self, bounds: Mapping[str, tuple[float, float]]) -> SearchSpace:
+        """A copy with some bounds replaced (names may also be freed from :attr:`fixed`)."""
+        new = {**self.bounds, **dict(bounds)}
+        fixed = {n: v for n, v in self.fixed.items() if n not in bounds}
+        return SearchSpace(self.controller, new, fixed)
+
+    # -------------------------------------------------------- serialization
+    def to_dict(self) -> dict[str, Any]:
+        """``{"controller", "bounds": {name: [lo, hi]}, "fixed": {name: value}}``."""
+        return {
+            "controller": self.controller,
+            "bounds": {n: [lo, hi] for n, (lo, hi) in self.bounds.items()},
+            "fixed": dict(self.fixed),
+        }
+
+    def to_json(self) -> str:
+        """Canonical JSON of :meth:`to_dict` (what a study stores and compares)."""
+        return json.dumps(self.to_dict(), sort_keys=True, allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SearchSpace:
+        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        check_keys("search space", data, ("controller", "bounds", "fixed"))
+        if "controller" not in data or "bounds" not in data:
+            raise ConfigError("a search space needs 'controller' and 'bounds'")
+        bounds = data["bounds"]
+        if not isinstance(bounds, Mapping):
+            raise ConfigError("search space 'bounds' must be a table of name = [lower, upper]")
+        return cls(
+            str(data["controller"]),
+            {str(k): (v[0], v[1]) if isinstance(v, (list, tuple)) and len(v) == 2 else v
+             for k, v in bounds.items()},
+            dict(data.get("fixed", {})),
+        )
+
+    @classmethod
+    def from_toml(cls, path: str | Path, controller: str) -> SearchSpace:
+        """Read a space file: ``[bounds] name = [lo, hi]`` and optional ``[fixed] name = v``.
+
+        Parameters not named in the file keep their :func:`default_space` box; a name
+        in ``[fixed]`` is removed from the free parameters.
+        """
+        p = Path(path)
+        try:
+            data = tomllib.loads(p.read_text("utf-8"))
+        except FileNotFoundError:
+            raise ConfigError(f"search-space file {str(p)!r} not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"cannot read search-space file {str(p)!r}: {exc}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"search-space file {str(p)!r} is not valid TOML: {exc}") from None
+        check_keys(f"search-space file {str(p)!r}", data, ("bounds", "fixed"))
+        base = default_space(controller)
+        bounds = data.get("bounds", {})
+        fixed = data.get("fixed", {})
+        if not isinstance(bounds, Mapping) or not isinstance(fixed, Mapping):
+            raise ConfigError(f"search-space file {str(p)!r}: [bounds] and [fixed] must be tables")
+        space = base.with_bounds(bounds) if bounds else base
+        return space.fix(fixed) if fixed else space
+
+    def summary(self) -> str:
+        """One line per parameter."""
+        rows = [f"search space of {self.controller} ({self.dim} free)"]
+        rows += [f"  {n:<10} [{lo:g}, {hi:g}]" for n, (lo, hi) in self.bounds.items()]
+        rows += [f"  {n:<10} = {v:g} (fixed)" for n, v in self.fixed.items()]
+        return "\n".join(rows)
+
+
+def default_space(
+    controller: str,
+    *,
+    fixed: Mapping[str, float] | ControllerSpec | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+) -> SearchSpace:
+    """The SPEC.md §5 box of every gain ``controller`` uses.
+
+    Parameters
+    ----------
+    controller : str
+        Controller name.
+    fixed : mapping or ControllerSpec, optional
+        Values to hold fixed (a spec contributes only the gains the controller uses).
+    bounds : mapping, optional
+        Boxes that replace the defaults.
+
+    Notes
+    -----
+    For the fuzzy variants this is the joint space of the four PD gains and the FLR
+    bounds; the paper's protocol fixes the gains first (:func:`flr_space`).
+    """
+    names = controller_parameters(controller)
+    space = SearchSpace(controller, {n: DEFAULT_BOUNDS[n] for n in names})
+    if bounds:
+        space = space.with_bounds(bounds)
+    if fixed is not None:
+        space = space.fix(fixed)
+    return space
+
+
+def flr_space(
+    controller: str,
+    gains: Mapping[str, float] | ControllerSpec,
+    *,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+) -> SearchSpace:
+    """Stage 2 / ablation space: the FLR bounds free, ``kp1, kd1, kp2, kd2`` fixed.
+
+    Parameters
+    ----------
+    controller : {"fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy"}
+        Fuzzy variant (8, 4 and 4 free bounds).
+    gains : mapping or ControllerSpec
+        Stage 1's gains; only ``kp1, kd1, kp2, kd2`` are read.
+    bounds : mapping, optional
+        Boxes that replace the defaults.
+    """
+    if controller not in ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy"):
+        raise ConfigError(f"flr_space needs a fuzzy variant, got {controller!r}")
+    flat = gains.flat() if isinstance(gains, ControllerSpec) else dict(gains)
+    missing = [n for n in STAGE1_GAINS if n not in flat]
+    if missing:
+        raise ConfigError(f"stage-1 gains are missing {', '.join(missing)}")
+    vals = {n: as_real(f"stage-1 gain {n}", flat[n]) for n in STAGE1_GAINS}
+    return default_space(controller, bounds=bounds, fixed=vals)

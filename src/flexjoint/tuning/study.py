@@ -1,0 +1,939 @@
+"""Studies: the tuning loop with seeds, durable storage, resume and progress.
+
+A :class:`Study` runs ``budget`` episodes: it asks the tuner for parameters, derives
+each episode's disturbance seeds (:func:`~flexjoint.tuning.objective.episode_seeds`),
+evaluates the :class:`~flexjoint.tuning.objective.Objective`, tells the tuner, and
+commits the finished episode to an SQLite file **at once** (one transaction per
+episode, or per generation for tuners that ask in batches).
+
+Reopening the same path resumes: the stored episodes are replayed into a fresh tuner
+(:meth:`~flexjoint.tuning.tuners.Tuner.restore`; never re-simulated), and the study
+continues to its budget. A study killed at any point (even SIGKILL) loses at most the
+episode in flight, which is re-run identically on resume, so a resumed study equals an
+uninterrupted one bit for bit. Ctrl-C stops cleanly: everything finished is saved and
+the result says ``interrupted``.
+
+Storage (schema version 1)
+--------------------------
+``study`` (one row): ``controller, space (JSON), tuner, tuner_options (JSON), seed,
+budget, config (JSON: disturbance, reference, sim, plant, penalty, repeats, noise),
+flexjoint_version, schema_version, created``.
+
+``trials`` (one row per finished episode): ``idx`` (episode index, 0-based, primary
+key), ``params`` (JSON of the free parameters, full float precision), ``cost`` (raw
+``J`` in rad, NULL if diverged), ``objective`` (the finite value told to the tuner),
+``diverged`` (0/1), ``seed`` (first repeat's disturbance seed), ``seeds`` and ``costs``
+(JSON lists, one per repeat, ``null`` for a diverged repeat), ``wall_time_s``,
+``sim_time_s``, ``tuner_time_s``, ``tuner_state`` (JSON snapshot for a fast resume, or
+NULL), ``created`` (UTC ISO 8601).
+
+The file uses SQLite's WAL journal with ``synchronous=NORMAL``: a committed episode
+survives the process being killed; after a power failure the last few episodes may be
+lost (they are simply run again on resume).
+
+Locking: a study holds an exclusive advisory lock (``flock``) on ``PATH.lock`` while
+open. The operating system drops it when the process ends, however it ends, so a
+stale lock cannot block a later run; a second process opening the same study gets a
+:class:`~flexjoint.errors.StudyError` naming the holder's pid. Readers
+(:func:`load_study`, :func:`export_csv`) need no lock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import datetime as _dt
+import json
+import math
+import os
+import sqlite3
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..controllers import ControllerSpec
+from ..disturbances import Disturbance
+from ..errors import ConfigError, ParameterError, StudyError
+from ..plant import PlantParams
+from ..references import Reference
+from ..simulate import SimConfig
+from .objective import NOISE_MODES, Objective, check_study_seed, episode_seeds, tuner_seed
+from .space import SearchSpace
+from .tuners import DEFAULT_TUNER, Tuner, make_tuner
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "Study",
+    "StudyResult",
+    "export_csv",
+    "load_study",
+    "run_study",
+]
+
+#: Version of the SQLite layout.
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS study (
+    id INTEGER PRIMARY KEY CHECK (id = 1),
+    controller TEXT NOT NULL,
+    space TEXT NOT NULL,
+    tuner TEXT NOT NULL,
+    tuner_options TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    budget INTEGER NOT NULL,
+    config TEXT NOT NULL,
+    flexjoint_version TEXT NOT NULL,
+    schema_version INTEGER NOT NULL,
+    created TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS trials (
+    idx INTEGER PRIMARY KEY,
+    params TEXT NOT NULL,
+    cost REAL,
+    objective REAL NOT NULL,
+    diverged INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    seeds TEXT NOT NULL,
+    costs TEXT NOT NULL,
+    wall_time_s REAL NOT NULL,
+    sim_time_s REAL NOT NULL,
+    tuner_time_s REAL NOT NULL,
+    tuner_state TEXT,
+    created TEXT NOT NULL
+);
+"""
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, allow_nan=False, separators=(",", ":"))
+
+
+def _finite_or_none(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+# ------------------------------------------------------------------------ lock
+class _Lock:
+    """Exclusive advisory lock on ``PATH.lock`` (flock), released when the process ends."""
+
+    def __init__(self, db_path: Path) -> None:
+        self.path = db_path.with_name(db_path.name + ".lock")
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - non-POSIX: O_EXCL lock file
+            self._acquire_excl()
+            return
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise StudyError(f"cannot create lock file {str(self.path)!r}: {exc.strerror}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = ""
+                with contextlib.suppress(OSError, ValueError):
+                    holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+                os.close(fd)
+                who = f" (pid {holder})" if holder else ""
+                raise StudyError(
+                    f"study {str(self.path)[:-5]!r} is open in another process{who}; "
+                    "wait for it to finish or use another --study path"
+                ) from None
+            # The holder may have removed the file between our open and flock; retry then.
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        self._fd = fd
+
+    def _acquire_excl(self) -> None:  # pragma: no cover - non-POSIX fallback
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            raise StudyError(
+                f"study lock {str(self.path)!r} exists: another process has the study open "
+                "(delete the .lock file if no process does)"
+            ) from None
+        os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+        self._fd = fd
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
+        self._fd = None
+
+
+# ---------------------------------------------------------------------- result
+@dataclass(frozen=True)
+class StudyResult:
+    """The record of a study (finished, interrupted or partially run).
+
+    Attributes
+    ----------
+    controller, tuner : str
+        Controller and tuner names.
+    seed, budget : int
+        Study seed and budget.
+    space : SearchSpace
+        Search space.
+    params : tuple of dict
+        Free parameters of every episode, in order.
+    cost : ndarray, shape (N,)
+        Raw cost ``J`` per episode (rad), ``inf`` where diverged.
+    objective : ndarray, shape (N,)
+        Finite, penalized value the tuner was told.
+    diverged : ndarray of bool, shape (N,)
+    stable : ndarray of bool, shape (N,) or None
+        Whether the analysis finds the sampled-data loop stable (spectral radius < 1);
+        ``None`` if the analysis was not available.
+    seeds : ndarray of int64, shape (N,)
+        First disturbance seed of every episode.
+    wall_time, sim_time, tuner_time : ndarray, shape (N,)
+        Per-episode wall time, simulation time and tuner (ask + tell) time, s.
+    interrupted : bool
+        The run stopped before the budget (Ctrl-C).
+    path : str or None
+        Study file.
+    config : dict
+        Disturbance, reference, simulation settings, penalty, repeats and noise mode.
+    """
+
+    controller: str
+    tuner: str
+    seed: int
+    budget: int
+    space: SearchSpace
+    params: tuple[dict[str, float], ...]
+    cost: NDArray[np.float64]
+    objective: NDArray[np.float64]
+    diverged: NDArray[np.bool_]
+    stable: NDArray[np.bool_] | None
+    seeds: NDArray[np.int64]
+    wall_time: NDArray[np.float64]
+    sim_time: NDArray[np.float64]
+    tuner_time: NDArray[np.float64]
+    interrupted: bool = False
+    path: str | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def episodes(self) -> int:
+        """Number of finished episodes."""
+        return len(self.params)
+
+    @property
+    def best_index(self) -> int | None:
+        """Episode with the lowest raw cost among those that did not diverge."""
+        if not self.episodes:
+            return None
+        ok = np.flatnonzero(~self.diverged & np.isfinite(self.cost))
+        if ok.size == 0:
+            return None
+        return int(ok[np.argmin(self.cost[ok])])
+
+    @property
+    def best_cost(self) -> float:
+        """Lowest raw cost ``J`` (rad); ``inf`` if no episode finished without diverging."""
+        i = self.best_index
+        return math.inf if i is None else float(self.cost[i])
+
+    @property
+    def best_params(self) -> dict[str, float] | None:
+        """Best free and fixed parameters (gain names), or ``None``."""
+        i = self.best_index
+        return None if i is None else self.space.full(self.params[i])
+
+    @property
+    def best_spec(self) -> ControllerSpec | None:
+        """The best parameters as a :class:`ControllerSpec`, or ``None``."""
+        i = self.best_index
+        return None if i is None else self.space.spec(self.params[i])
+
+    @property
+    def best_so_far(self) -> NDArray[np.float64]:
+        """Running minimum of the raw cost (``inf`` until an episode does not diverge)."""
+        c = np.where(self.diverged, np.inf, self.cost)
+        return np.minimum.accumulate(c) if c.size else c
+
+    @property
+    def unstable(self) -> NDArray[np.bool_]:
+        """Episodes that diverged or whose loop the analysis finds unstable."""
+        if self.stable is None:
+            return self.diverged.copy()
+        return self.diverged | ~self.stable
+
+    @property
+    def unstable_episodes(self) -> int:
+        """Count of :attr:`unstable` episodes."""
+        return int(self.unstable.sum())
+
+    @property
+    def wall_time_s(self) -> float:
+        """Total per-episode wall time over all sessions, s."""
+        return float(self.wall_time.sum())
+
+    @property
+    def sim_time_s(self) -> float:
+        """Total simulation time, s."""
+        return float(self.sim_time.sum())
+
+    @property
+    def tuner_time_s(self) -> float:
+        """Total tuner time (asks and tells), s."""
+        return float(self.tuner_time.sum())
+
+    def gains(self) -> NDArray[np.float64]:
+        """Packed gains of every episode, shape ``(N, 14)``."""
+        return self.space.gains_array(list(self.params))
+
+    def to_dict(self, history: bool = False) -> dict[str, Any]:
+        """Strict-JSON-safe summary (``null`` for non-finite numbers); ``history`` adds per-episode lists."""
+        out: dict[str, Any] = {
+            "best_cost": _finite_or_none(self.best_cost),
+            "best_params": self.best_params,
+            "episodes": self.episodes,
+            "unstable_episodes": self.unstable_episodes,
+            "wall_time_s": self.wall_time_s,
+            "sim_time_s": self.sim_time_s,
+            "tuner_time_s": self.tuner_time_s,
+            "diverged_episodes": int(self.diverged.sum()),
+            "stability_checked": self.stable is not None,
+            "best_episode": self.best_index,
+            "controller": self.controller,
+            "tuner": self.tuner,
+            "seed": self.seed,
+            "budget": self.budget,
+            "interrupted": self.interrupted,
+            "study": self.path,
+            "space": self.space.to_dict(),
+            "config": self.config,
+        }
+        if history:
+            out["history"] = {
+                "params": [dict(p) for p in self.params],
+                "cost": [_finite_or_none(float(c)) for c in self.cost],
+                "objective": [float(v) for v in self.objective],
+                "diverged": [bool(v) for v in self.diverged],
+                "stable": None if self.stable is None else [bool(v) for v in self.stable],
+                "seed": [int(s) for s in self.seeds],
+                "best_so_far": [_finite_or_none(float(c)) for c in self.best_so_far],
+            }
+        return out
+
+    def to_json(self, path: str | Path, history: bool = True) -> Path:
+        """Write :meth:`to_dict` as JSON."""
+        p = Path(path)
+        p.write_text(json.dumps(self.to_dict(history), indent=2, allow_nan=False) + "\n", "utf-8")
+        return p
+
+    def to_toml(self) -> str:
+        """Best gains in the ``flexjoint simulate --gains`` TOML format."""
+        spec = self.best_spec
+        if spec is None:
+            raise StudyError("the study has no episode that did not diverge; no gains to write")
+        return spec.to_toml()
+
+    def to_csv(self, path: str | Path) -> Path:
+        """One row per episode: index, free parameters, costs, flags, seed, times, best so far."""
+        p = Path(path)
+        names = self.space.names
+        best = self.best_so_far
+        unstable = self.unstable
+        with p.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["episode", *names, "cost", "objective", "diverged", "stable", "unstable",
+                        "seed", "wall_time_s", "sim_time_s", "tuner_time_s", "best_so_far"])
+            for i, prm in enumerate(self.params):
+                w.writerow([
+                    i, *(repr(prm[n]) for n in names),
+                    repr(float(self.cost[i])) if math.isfinite(self.cost[i]) else "",
+                    repr(float(self.objective[i])), int(self.diverged[i]),
+                    "" if self.stable is None else int(self.stable[i]), int(unstable[i]),
+                    int(self.seeds[i]), repr(float(self.wall_time[i])),
+                    repr(float(self.sim_time[i])), repr(float(self.tuner_time[i])),
+                    repr(float(best[i])) if math.isfinite(best[i]) else "",
+                ])
+        return p
+
+    def summary(self) -> str:
+        """A few readable lines."""
+        state = "interrupted" if self.interrupted else "done"
+        lines = [
+            f"study {self.path or '(in memory)'}: {self.controller}, tuner {self.tuner}, seed {self.seed}"
+            f" — {self.episodes}/{self.budget} episodes ({state})",
+        ]
+        if self.best_index is None:
+            lines.append("  no episode finished without diverging")
+        else:
+            lines.append(f"  best cost J = {self.best_cost:.6g} rad at episode {self.best_index}")
+            bp = self.best_params or {}
+            lines.append("  best params: " + ", ".join(f"{k} = {v:.6g}" for k, v in bp.items()))
+        checked = "" if self.stable is not None else " (stability analysis unavailable)"
+        lines.append(
+            f"  unstable episodes {self.unstable_episodes} (diverged {int(self.diverged.sum())}){checked}"
+        )
+        lines.append(
+            f"  wall time {self.wall_time_s:.3g} s: simulation {self.sim_time_s:.3g} s, "
+            f"tuner {self.tuner_time_s:.3g} s"
+        )
+        return "\n".join(lines)
+
+
+def _stability(
+    space: SearchSpace, gains: NDArray[np.float64], cfg: SimConfig, plant: PlantParams, ref: Reference
+) -> NDArray[np.bool_] | None:
+    """``is_stable_batch`` of the analysis module, or ``None`` if it is not installed."""
+    if gains.shape[0] == 0:
+        return np.zeros(0, dtype=np.bool_)
+    try:
+        from ..analysis import is_stable_batch
+    except ImportError:  # pragma: no cover - analysis is part of the package
+        return None
+    method = "euler" if cfg.integrator == "euler" else cfg.integrator
+    set_point = ref.amplitude if ref.kind == "step" else 1.0
+    return np.asarray(
+        is_stable_batch(
+            space.controller, gains, plant=plant, set_point=set_point, method=method,
+            control_period=cfg.control_period, dt=cfg.dt, e_domain=cfg.e_domain,
+            de_domain=cfg.de_domain,
+        ),
+        dtype=np.bool_,
+    )
+
+
+# --------------------------------------------------------------------- storage
+def _connect(path: Path | None, readonly: bool = False) -> sqlite3.Connection:
+    try:
+        if path is None:
+            conn = sqlite3.connect(":memory:", isolation_level=None)
+        elif readonly:
+            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, isolation_level=None)
+        else:
+            conn = sqlite3.connect(str(path), isolation_level=None, timeout=10.0)
+        conn.execute("SELECT name FROM sqlite_master LIMIT 1").fetchall()
+        if not readonly:
+            conn.execute("PRAGMA journal_mode=WAL")
+            conn.execute("PRAGMA synchronous=NORMAL")
+    except sqlite3.DatabaseError as exc:
+        raise StudyError(
+            f"{str(path)!r} is not a flexjoint study (SQLite: {exc}); choose another --study path"
+        ) from None
+    return conn
+
+
+def _read_definition(conn: sqlite3.Connection, where: str) -> dict[str, Any] | None:
+    try:
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    except sqlite3.DatabaseError as exc:
+        raise StudyError(f"{where} is not a flexjoint study (SQLite: {exc})") from None
+    if not tables:
+        return None
+    if not {"study", "trials"} <= tables:
+        raise StudyError(f"{where} is an SQLite file but not a flexjoint study; choose another --study path")
+    try:
+        row = conn.execute(
+            "SELECT controller, space, tuner, tuner_options, seed, budget, config, "
+            "flexjoint_version, schema_version, created FROM study WHERE id = 1"
+        ).fetchone()
+    except sqlite3.DatabaseError as exc:
+        raise StudyError(f"{where} has a damaged study table (SQLite: {exc})") from None
+    if row is None:
+        return None
+    keys = ("controller", "space", "tuner", "tuner_options", "seed", "budget", "config",
+            "flexjoint_version", "schema_version", "created")
+    d = dict(zip(keys, row, strict=True))
+    if d["schema_version"] != SCHEMA_VERSION:
+        raise StudyError(
+            f"{where} uses study schema {d['schema_version']}, this flexjoint reads {SCHEMA_VERSION}"
+        )
+    try:
+        d["space"] = json.loads(d["space"])
+        d["tuner_options"] = json.loads(d["tuner_options"])
+        d["config"] = json.loads(d["config"])
+    except json.JSONDecodeError:
+        raise StudyError(f"{where} has a damaged study definition") from None
+    return d
+
+
+@dataclass
+class _Trials:
+    params: list[dict[str, float]] = field(default_factory=list)
+    cost: list[float] = field(default_factory=list)
+    objective: list[float] = field(default_factory=list)
+    diverged: list[bool] = field(default_factory=list)
+    seed: list[int] = field(default_factory=list)
+    wall: list[float] = field(default_factory=list)
+    sim: list[float] = field(default_factory=list)
+    tuner: list[float] = field(default_factory=list)
+    last_state: dict[str, Any] | None = None
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+
+def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
+    t = _Trials()
+    try:
+        rows = conn.execute(
+            "SELECT idx, params, cost, objective, diverged, seed, wall_time_s, sim_time_s, "
+            "tuner_time_s FROM trials ORDER BY idx"
+        ).fetchall()
+        for k, (idx, params, cost, objective, diverged, seed, wall, sim, tun) in enumerate(rows):
+            if idx != k:
+                raise StudyError(f"{where} is missing episode {k}; the file was edited or damaged")
+            t.params.append({str(n): float(v) for n, v in json.loads(params).items()})
+            t.cost.append(math.inf if cost is None else float(cost))
+            t.objective.append(float(objective))
+            t.diverged.append(bool(diverged))
+            t.seed.append(int(seed))
+            t.wall.append(float(wall))
+            t.sim.append(float(sim))
+            t.tuner.append(float(tun))
+        if rows:
+            st = conn.execute("SELECT tuner_state FROM trials WHERE idx = ?", (len(rows) - 1,)).fetchone()
+            t.last_state = None if st is None or st[0] is None else json.loads(st[0])
+    except (sqlite3.DatabaseError, json.JSONDecodeError, TypeError, ValueError) as exc:
+        raise StudyError(f"{where} has damaged trials ({exc})") from None
+    return t
+
+
+def _build_result(
+    d: Mapping[str, Any], trials: _Trials, n: int, *, path: str | None, interrupted: bool,
+    stability: bool = True,
+) -> StudyResult:
+    space = SearchSpace.from_dict(d["space"])
+    cfg = d["config"]
+    params = tuple(trials.params[:n])
+    stable: NDArray[np.bool_] | None = None
+    if stability:
+        sim_kw: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["sim"].items()}
+        sim = SimConfig(**sim_kw)
+        stable = _stability(
+            space, space.gains_array(list(params)), sim, PlantParams(**cfg["plant"]),
+            Reference(**cfg["reference"]),
+        )
+    return StudyResult(
+        controller=str(d["controller"]), tuner=str(d["tuner"]), seed=int(d["seed"]),
+        budget=int(d["budget"]), space=space, params=params,
+        cost=np.array(trials.cost[:n], dtype=np.float64),
+        objective=np.array(trials.objective[:n], dtype=np.float64),
+        diverged=np.array(trials.diverged[:n], dtype=np.bool_),
+        stable=stable,
+        seeds=np.array(trials.seed[:n], dtype=np.int64),
+        wall_time=np.array(trials.wall[:n], dtype=np.float64),
+        sim_time=np.array(trials.sim[:n], dtype=np.float64),
+        tuner_time=np.array(trials.tuner[:n], dtype=np.float64),
+        interrupted=interrupted, path=path, config=dict(cfg),
+    )
+
+
+def load_study(path: str | Path, *, stability: bool = True) -> StudyResult:
+    """Read a study file without running or locking it.
+
+    Raises
+    ------
+    StudyError
+        If the file does not exist or is not a flexjoint study.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise StudyError(f"study file {str(p)!r} not found")
+    conn = _connect(p, readonly=True)
+    try:
+        d = _read_definition(conn, repr(str(p)))
+        if d is None:
+            raise StudyError(f"{str(p)!r} holds no flexjoint study")
+        trials = _read_trials(conn, repr(str(p)))
+    finally:
+        conn.close()
+    n = min(len(trials), int(d["budget"]))
+    return _build_result(d, trials, n, path=str(p), interrupted=False, stability=stability)
+
+
+def export_csv(study: str | Path | StudyResult, csv_path: str | Path) -> Path:
+    """Write a study's episodes as CSV (see :meth:`StudyResult.to_csv`)."""
+    res = study if isinstance(study, StudyResult) else load_study(study)
+    return res.to_csv(csv_path)
+
+
+# ----------------------------------------------------------------------- study
+class Study:
+    """A persistent, resumable tuning study.
+
+    Parameters
+    ----------
+    path : str, Path or None
+        SQLite file; ``None`` keeps the study in memory (nothing to resume).
+    space : SearchSpace
+        What to tune.
+    tuner : str
+        Registered tuner name (:func:`~flexjoint.tuning.tuners.available_tuners`).
+    seed : int
+        Study seed, ``0 … 2**63 - 1``; every random number of the study derives from it.
+    budget : int
+        Episodes to run in total (a resumed study continues to it; a larger budget
+        extends a finished study).
+    disturbance, reference, config, plant, penalty
+        Passed to :class:`~flexjoint.tuning.objective.Objective`.
+    repeats : int
+        Episodes averaged per parameter set (``R``).
+    noise : {"fresh", "common"}
+        Disturbance seeds per episode (``fresh``) or the same for every episode
+        (``common``, common random numbers).
+    tuner_options : mapping, optional
+        Tuner options (see the tuner classes).
+
+    Raises
+    ------
+    StudyError
+        If ``path`` holds a different study (controller, space, tuner, options, seed
+        or objective configuration), is not a study, or is open in another process.
+
+    Examples
+    --------
+    >>> from flexjoint.tuning import Study, default_space
+    >>> with Study(None, default_space("pd-pd"), tuner="random", budget=3) as st:
+    ...     res = st.run(progress=False)
+    >>> res.episodes
+    3
+    """
+
+    def __init__(
+        self,
+        path: str | Path | None,
+        space: SearchSpace,
+        *,
+        tuner: str = DEFAULT_TUNER,
+        seed: int = 0,
+        budget: int = 150,
+        disturbance: str | Disturbance = "none",
+        reference: str | Reference = "step",
+        config: SimConfig | None = None,
+        plant: PlantParams | None = None,
+        penalty: float | None = None,
+        repeats: int = 1,
+        noise: str = "fresh",
+        tuner_options: Mapping[str, Any] | None = None,
+    ) -> None:
+        if not isinstance(space, SearchSpace):
+            raise ConfigError(f"a study needs a SearchSpace, got {type(space).__name__}")
+        self.seed = check_study_seed(seed)
+        if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
+            raise ParameterError(f"budget must be a positive integer, got {budget!r}")
+        if isinstance(repeats, bool) or not isinstance(repeats, (int, np.integer)) or repeats < 1:
+            raise ParameterError(f"repeats must be a positive integer, got {repeats!r}")
+        if noise not in NOISE_MODES:
+            raise ConfigError(f"unknown noise mode {noise!r}; choose one of {', '.join(NOISE_MODES)}")
+        self.space = space
+        self.budget = int(budget)
+        self.repeats = int(repeats)
+        self.noise = noise
+        self.tuner_name = tuner
+        self.objective = Objective(
+            space, disturbance=disturbance, reference=reference, config=config, plant=plant,
+            penalty=penalty,
+        )
+        # Validate the tuner name and options now (cheap), normalizing the options.
+        probe = make_tuner(tuner, space, tuner_seed(self.seed), self.budget, tuner_options)
+        self.tuner_options: dict[str, Any] = json.loads(_dumps(probe.options))
+        probe.close()
+        self.path = None if path is None else Path(path)
+        self._where = "in-memory study" if self.path is None else repr(str(self.path))
+        self._lock: _Lock | None = None
+        self._conn: sqlite3.Connection | None = None
+        self._trials = _Trials()
+        self._definition: dict[str, Any] = {}
+        self._open()
+
+    # ------------------------------------------------------------- opening
+    def _config_dict(self) -> dict[str, Any]:
+        return {**self.objective.to_dict(), "repeats": self.repeats, "noise": self.noise}
+
+    def _open(self) -> None:
+        if self.path is not None:
+            if self.path.is_dir():
+                raise StudyError(f"study path {str(self.path)!r} is a directory; give a file path")
+            if not self.path.parent.is_dir():
+                raise StudyError(f"directory of study path {str(self.path)!r} does not exist")
+            self._lock = _Lock(self.path)
+            self._lock.acquire()
+        try:
+            self._conn = _connect(self.path)
+            mine = {
+                "controller": self.space.controller,
+                "space": json.loads(self.space.to_json()),
+                "tuner": self.tuner_name,
+                "tuner_options": self.tuner_options,
+                "seed": self.seed,
+                "config": json.loads(_dumps(self._config_dict())),
+            }
+            stored = _read_definition(self._conn, self._where)
+            if stored is None:
+                self._create(mine)
+                stored = _read_definition(self._conn, self._where)
+                if stored is None:  # pragma: no cover - just written
+                    raise StudyError(f"cannot create study in {self._where}")
+            else:
+                self._compare(stored, mine)
+                if int(stored["budget"]) != self.budget:
+                    self._conn.execute("UPDATE study SET budget = ? WHERE id = 1", (self.budget,))
+                    stored["budget"] = self.budget
+            self._definition = stored
+            self._trials = _read_trials(self._conn, self._where)
+        except BaseException:
+            self.close()
+            raise
+
+    def _create(self, mine: Mapping[str, Any]) -> None:
+        conn = self._conn
+        if conn is None:  # pragma: no cover
+            raise StudyError("study is closed")
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            for stmt in _SCHEMA.split(";"):
+                if stmt.strip():
+                    conn.execute(stmt)
+            conn.execute(
+                "INSERT INTO study (id, controller, space, tuner, tuner_options, seed, budget, config, "
+                "flexjoint_version, schema_version, created) VALUES (1, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (mine["controller"], _dumps(mine["space"]), mine["tuner"], _dumps(mine["tuner_options"]),
+                 mine["seed"], self.budget, _dumps(mine["config"]), _version(), SCHEMA_VERSION, _now()),
+            )
+            conn.execute("COMMIT")
+        except sqlite3.DatabaseError as exc:
+            with contextlib.suppress(sqlite3.DatabaseError):
+                conn.execute("ROLLBACK")
+            raise StudyError(f"cannot create study in {self._where} (SQLite: {exc})") from None
+
+    def _compare(self, stored: Mapping[str, Any], mine: Mapping[str, Any]) -> None:
+        labels = {
+            "controller": "controller", "tuner": "tuner", "seed": "seed",
+            "space": "search space", "tuner_options": "tuner options",
+            "config": "objective settings (disturbance, reference, simulation, repeats, noise)",
+        }
+        for key, label in labels.items():
+            if stored[key] != mine[key]:
+                if key in ("controller", "tuner", "seed"):
+                    detail = f"{stored[key]!r}, not {mine[key]!r}"
+                else:
+                    diff = sorted(
+                        k for k in set(stored[key]) | set(mine[key])
+                        if stored[key].get(k) != mine[key].get(k)
+                    )
+                    detail = f"different {', '.join(diff)}"
+                raise StudyError(
+                    f"study {self._where} was made with another {label} ({detail}); "
+                    "rerun with the original settings to resume, or use a new --study path"
+                )
+
+    # ------------------------------------------------------------- context
+    def __enter__(self) -> Study:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the database and release the lock (idempotent)."""
+        if self._conn is not None:
+            with contextlib.suppress(sqlite3.DatabaseError):
+                self._conn.close()
+            self._conn = None
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    @property
+    def n_done(self) -> int:
+        """Finished episodes stored."""
+        return len(self._trials)
+
+    def result(self, *, interrupted: bool = False, stability: bool = True) -> StudyResult:
+        """The record of the first ``budget`` stored episodes."""
+        n = min(len(self._trials), self.budget)
+        d = {**self._definition, "budget": self.budget}
+        return _build_result(
+            d, self._trials, n, path=None if self.path is None else str(self.path),
+            interrupted=interrupted, stability=stability,
+        )
+
+    # ---------------------------------------------------------------- loop
+    def _commit(
+        self, idx: int, params: dict[str, float], out: Any, wall: float, sim: float, tun: float,
+        state: dict[str, Any] | None,
+    ) -> None:
+        conn = self._conn
+        if conn is None:  # pragma: no cover
+            raise StudyError("study is closed")
+        conn.execute(
+            "INSERT INTO trials (idx, params, cost, objective, diverged, seed, seeds, costs, "
+            "wall_time_s, sim_time_s, tuner_time_s, tuner_state, created) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (idx, _dumps(params), _finite_or_none(out.cost), out.objective, int(out.diverged),
+             out.seeds[0], _dumps(list(out.seeds)), _dumps([_finite_or_none(c) for c in out.costs]),
+             wall, sim, tun, None if state is None else _dumps(state), _now()),
+        )
+        t = self._trials
+        t.params.append(params)
+        t.cost.append(out.cost)
+        t.objective.append(out.objective)
+        t.diverged.append(out.diverged)
+        t.seed.append(out.seeds[0])
+        t.wall.append(wall)
+        t.sim.append(sim)
+        t.tuner.append(tun)
+
+    def run(self, *, progress: bool = True, desc: str | None = None, position: int | None = None,
+            batch: int = 256) -> StudyResult:
+        """Run until the budget is reached (or Ctrl-C) and return the record.
+
+        Parameters
+        ----------
+        progress : bool
+            Show a tqdm bar on standard error (only when it is a terminal).
+        desc : str, optional
+            Bar label; default ``"<tuner> <controller>"``.
+        position : int, optional
+            tqdm bar position (for several studies at once).
+        batch : int
+            Largest batch of episodes evaluated in one kernel call for tuners that ask
+            in batches (``de``, ``random``).
+
+        Returns
+        -------
+        StudyResult
+            With ``interrupted=True`` if Ctrl-C stopped the run; everything finished is
+            committed and rerunning resumes.
+        """
+        if self._conn is None:
+            raise StudyError("study is closed")
+        if self.n_done >= self.budget:
+            return self.result()
+        tuner = make_tuner(self.tuner_name, self.space, tuner_seed(self.seed), self.budget,
+                           self.tuner_options)
+        interrupted = False
+        bar = None
+        try:
+            try:
+                t = self._trials
+                tuner.restore(list(zip(t.params, t.objective, strict=True)), t.last_state)
+                bar = self._progress(progress, desc, position)
+                best = min((c for c in t.cost if math.isfinite(c)), default=math.inf)
+                while self.n_done < self.budget:
+                    best = self._step(tuner, batch, best, bar)
+            except KeyboardInterrupt:
+                interrupted = True
+        finally:
+            tuner.close()
+            if bar is not None:
+                bar.close()
+        return self.result(interrupted=interrupted)
+
+    def _step(self, tuner: Tuner, batch: int, best: float, bar: Any) -> float:
+        conn = self._conn
+        if conn is None:  # pragma: no cover
+            raise StudyError("study is closed")
+        start = self.n_done
+        t0 = time.perf_counter()
+        asked = tuner.ask_batch(min(batch, self.budget - start))
+        t1 = time.perf_counter()
+        seeds = [episode_seeds(self.seed, start + k, self.repeats, self.noise) for k in range(len(asked))]
+        outs = self.objective.evaluate_many(asked, seeds)
+        t2 = time.perf_counter()
+        states: list[dict[str, Any] | None] = []
+        tell_times: list[float] = []
+        for p, out in zip(asked, outs, strict=True):
+            a = time.perf_counter()
+            tuner.tell(p, out.objective)
+            states.append(tuner.snapshot())
+            tell_times.append(time.perf_counter() - a)
+        k = len(asked)
+        ask_each = (t1 - t0) / k
+        sim_each = (t2 - t1) / k
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            for j, (p, out) in enumerate(zip(asked, outs, strict=True)):
+                tun = ask_each + tell_times[j]
+                wall = tun + sim_each
+                self._commit(start + j, p, out, wall, sim_each, tun, states[j] if j == k - 1 else None)
+                if not out.diverged:
+                    best = min(best, out.cost)
+            conn.execute("COMMIT")
+        except BaseException:
+            with contextlib.suppress(sqlite3.DatabaseError):
+                conn.execute("ROLLBACK")
+            del self._trials.params[start:]
+            for lst in (self._trials.cost, self._trials.objective, self._trials.diverged,
+                        self._trials.seed, self._trials.wall, self._trials.sim, self._trials.tuner):
+                del lst[start:]
+            raise
+        self._trials.last_state = states[-1]
+        if bar is not None:
+            bar.update(k)
+            bar.set_postfix_str(f"best J {best:.5g} rad" if math.isfinite(best) else "best J -")
+        return best
+
+    def _progress(self, progress: bool, desc: str | None, position: int | None) -> Any:
+        if not progress or not sys.stderr.isatty():
+            return None
+        from tqdm import tqdm
+
+        return tqdm(
+            total=self.budget, initial=self.n_done, desc=desc or f"{self.tuner_name} {self.space.controller}",
+            unit="ep", file=sys.stderr, position=position, leave=position is None, dynamic_ncols=True,
+        )
+
+
+def run_study(
+    space: SearchSpace,
+    path: str | Path | None = None,
+    *,
+    progress: bool = False,
+    desc: str | None = None,
+    position: int | None = None,
+    **kwargs: Any,
+) -> StudyResult:
+    """Open (or resume) a study, run it to its budget and close it.
+
+    ``kwargs`` are those of :class:`Study` (``tuner``, ``seed``, ``budget``, …).
+
+    Examples
+    --------
+    >>> from flexjoint.tuning import default_space, run_study
+    >>> r = run_study(default_space("pd-pd"), tuner="random", seed=1, budget=4)
+    >>> r.episodes, r.best_cost > 0
+    (4, True)
+    """
+    with Study(path, space, **kwargs) as st:
+        return st.run(progress=progress, desc=desc, position=position)
+

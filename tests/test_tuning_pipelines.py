@@ -1,0 +1,67 @@
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from flexjoint import ConfigError, load_gains
+from flexjoint.tuning import (
+    PROTOCOL_STUDIES,
+    convergence_data,
+    default_space,
+    plot_convergence,
+    run_study,
+    tune_paper_protocol,
+)
+
+
+def test_protocol_serial_with_files(tmp_path):
+    res = tune_paper_protocol(tuner="random", seed=0, budget=10, study_dir=tmp_path, parallel=False)
+    assert list(res.studies) == list(PROTOCOL_STUDIES)
+    stage1 = res.studies["stage1"]
+    stage2 = res.studies["stage2"]
+    assert stage2.space.fixed == {k: v for k, v in stage1.best_params.items()}
+    assert stage2.space.dim == 8
+    assert res.studies["fuzzy-pd"].space.dim == 4 and res.studies["pd-fuzzy"].space.dim == 4
+    assert res.studies["single-pd"].space.names == ("kp", "kd")
+    # stage 1 is exactly `flexjoint tune --controller pd-pd --seed 0`
+    alone = run_study(default_space("pd-pd"), tuner="random", seed=0, budget=10)
+    assert alone.params == stage1.params
+    written = res.write_gains(tmp_path / "gains")
+    for name, path in written.items():
+        spec = load_gains(path, name)
+        assert spec == res.specs[name]
+    assert res.specs["fuzzy-fuzzy"].kp1 == stage1.best_params["kp1"]
+    json.dumps(res.to_dict(), allow_nan=False)
+    assert "stage2" in res.summary()
+    # rerun resumes every study from its file: identical result
+    again = tune_paper_protocol(tuner="random", seed=0, budget=10, study_dir=tmp_path, parallel=False)
+    assert {k: v.params for k, v in again.studies.items()} == {k: v.params for k, v in res.studies.items()}
+
+
+def test_protocol_parallel_equals_serial():
+    par = tune_paper_protocol(tuner="random", seed=1, budget=6, parallel=True)
+    ser = tune_paper_protocol(tuner="random", seed=1, budget=6, parallel=False)
+    assert {k: v.params for k, v in par.studies.items()} == {k: v.params for k, v in ser.studies.items()}
+    assert par.specs == ser.specs
+
+
+def test_convergence_data_and_figure(tmp_path):
+    runs = [run_study(default_space("pd-pd"), tuner="random", seed=s, budget=12) for s in range(3)]
+    cd = convergence_data(runs)
+    assert cd.curves.shape == (3, 12)
+    assert np.all(cd.low <= cd.median + 1e-12) and np.all(cd.median <= cd.high + 1e-12)
+    final = cd.at(12)
+    assert final["min"] == min(r.best_cost for r in runs)
+    json.dumps(cd.to_dict(), allow_nan=False)
+    arr = convergence_data(np.array([[5.0, np.inf, 3.0, 4.0]]))
+    assert math.isnan(convergence_data(np.array([[np.inf, 2.0]])).median[0])
+    assert arr.median.tolist() == [5.0, 5.0, 3.0, 3.0]
+    files = plot_convergence({"random": runs, "one": runs[0]}, tmp_path / "conv", formats=("png", "svg"))
+    assert [f.suffix for f in files] == [".png", ".svg"] and all(f.stat().st_size > 0 for f in files)
+    svg = files[1].read_text("utf-8")
+    assert "episode" in svg and "best cost J (rad)" in svg
+    with pytest.raises(ConfigError):
+        plot_convergence([runs, runs], tmp_path / "x", labels=["a"])

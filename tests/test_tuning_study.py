@@ -1,0 +1,263 @@
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexjoint import ConfigError, StudyError
+from flexjoint.tuning import Objective, Study, default_space, export_csv, load_study, run_study
+from flexjoint.tuning.cli import main as tune_main
+
+SPACE = default_space("pd-pd")
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def _record(res):
+    return (res.params, res.cost.tolist(), res.objective.tolist(), res.diverged.tolist(),
+            res.seeds.tolist())
+
+
+def test_same_seed_same_study_and_different_seed_differs():
+    a = run_study(SPACE, tuner="random", seed=4, budget=15, disturbance="uniform")
+    b = run_study(SPACE, tuner="random", seed=4, budget=15, disturbance="uniform")
+    c = run_study(SPACE, tuner="random", seed=5, budget=15, disturbance="uniform")
+    assert _record(a) == _record(b)
+    assert _record(a) != _record(c)
+    assert a.episodes == 15 and not a.interrupted
+
+
+def test_result_fields_and_strict_json():
+    r = run_study(SPACE, tuner="random", seed=0, budget=20)
+    d = r.to_dict(history=True)
+    text = json.dumps(d, allow_nan=False)
+    assert json.loads(text)["episodes"] == 20
+    for key in ("best_cost", "best_params", "episodes", "unstable_episodes", "wall_time_s"):
+        assert key in d
+    assert r.best_cost == np.min(r.cost[~r.diverged])
+    assert set(r.best_params) == {"kp1", "kd1", "kp2", "kd2"}
+    assert r.best_spec is not None and r.best_spec.name == "pd-pd"
+    bsf = r.best_so_far
+    assert np.all(np.diff(bsf[np.isfinite(bsf)]) <= 0) and bsf[-1] == r.best_cost
+    # diverged episodes: raw cost inf, penalty told, counted unstable
+    assert r.diverged.any()
+    assert np.all(r.objective[r.diverged] == 1e4) and np.all(np.isinf(r.cost[r.diverged]))
+    assert r.stable is not None
+    assert r.unstable_episodes == int((r.diverged | ~r.stable).sum()) >= int(r.diverged.sum())
+    assert r.wall_time_s >= r.sim_time_s + r.tuner_time_s - 1e-9
+    assert "best cost J" in r.summary()
+
+
+def test_unstable_count_uses_the_spectral_radius():
+    from flexjoint.analysis import spectral_radius_batch
+
+    r = run_study(SPACE, tuner="random", seed=2, budget=25)
+    rho = spectral_radius_batch("pd-pd", r.gains())
+    assert r.stable is not None
+    np.testing.assert_array_equal(r.stable, rho < 1.0)
+    assert r.unstable_episodes == int(np.sum(r.diverged | (rho >= 1.0)))
+
+
+def test_file_study_resumes_to_a_larger_budget(tmp_path):
+    path = tmp_path / "s.sqlite"
+    first = run_study(SPACE, path, tuner="paper", seed=1, budget=7)
+    assert first.episodes == 7
+    more = run_study(SPACE, path, tuner="paper", seed=1, budget=11)
+    straight = run_study(SPACE, tuner="paper", seed=1, budget=11)
+    assert _record(more) == _record(straight)
+    assert more.params[:7] == first.params
+    # a smaller budget reports the prefix, running nothing
+    prefix = run_study(SPACE, path, tuner="paper", seed=1, budget=5)
+    assert _record(prefix) == tuple(x[:5] for x in _record(straight))
+    loaded = load_study(path)
+    assert loaded.episodes == 5  # the stored budget is the last one requested
+
+
+def test_resume_after_keyboard_interrupt_never_reruns(tmp_path, monkeypatch):
+    path = tmp_path / "s.sqlite"
+    calls = {"n": 0}
+    real = Objective.evaluate_many
+
+    def flaky(self, params_list, seeds_list):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise KeyboardInterrupt
+        return real(self, params_list, seeds_list)
+
+    monkeypatch.setattr(Objective, "evaluate_many", flaky)
+    with Study(path, SPACE, tuner="tpe", seed=3, budget=12) as st:
+        res = st.run(progress=False)
+    assert res.interrupted and res.episodes == 5
+    calls["n"] = 100
+    with Study(path, SPACE, tuner="tpe", seed=3, budget=12) as st:
+        assert st.n_done == 5
+        res2 = st.run(progress=False)
+    assert calls["n"] == 100 + 7  # only the 7 missing episodes were simulated
+    monkeypatch.setattr(Objective, "evaluate_many", real)
+    straight = run_study(SPACE, tuner="tpe", seed=3, budget=12)
+    assert _record(res2) == _record(straight) and not res2.interrupted
+
+
+def test_de_resume_mid_generation(tmp_path):
+    path = tmp_path / "de.sqlite"
+    run_study(SPACE, path, tuner="de", seed=0, budget=90)  # 60 members per generation
+    res = run_study(SPACE, path, tuner="de", seed=0, budget=200)
+    straight = run_study(SPACE, tuner="de", seed=0, budget=200)
+    assert _record(res) == _record(straight)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "what"),
+    [
+        ({"tuner": "random"}, "tuner"),
+        ({"seed": 9}, "seed"),
+        ({"disturbance": "uniform"}, "objective settings"),
+        ({"tuner_options": {"kappa": 1.0}}, "tuner options"),
+        ({"repeats": 2}, "objective settings"),
+    ],
+)
+def test_reopening_with_other_settings_is_a_study_error(tmp_path, kwargs, what):
+    path = tmp_path / "s.sqlite"
+    run_study(SPACE, path, tuner="paper", seed=1, budget=2)
+    args = {"tuner": "paper", "seed": 1, "budget": 3, **kwargs}
+    with pytest.raises(StudyError, match=what) as ei:
+        Study(path, SPACE, **args)
+    assert "\n" not in str(ei.value) and "new --study path" in str(ei.value)
+
+
+def test_other_controller_or_space_is_a_study_error(tmp_path):
+    path = tmp_path / "s.sqlite"
+    run_study(SPACE, path, tuner="random", budget=2)
+    with pytest.raises(StudyError, match="controller"):
+        Study(path, default_space("single-pd"), tuner="random", budget=2)
+    with pytest.raises(StudyError, match="search space"):
+        Study(path, SPACE.with_bounds({"kp1": (1.0, 2.0)}), tuner="random", budget=2)
+
+
+def test_corrupt_and_foreign_files(tmp_path):
+    junk = tmp_path / "junk.sqlite"
+    junk.write_bytes(b"this is not a database at all" * 100)
+    with pytest.raises(StudyError, match="not a flexjoint study"):
+        Study(junk, SPACE, tuner="random", budget=2)
+    other = tmp_path / "other.sqlite"
+    con = sqlite3.connect(other)
+    con.execute("CREATE TABLE t (x)")
+    con.commit()
+    con.close()
+    with pytest.raises(StudyError, match="not a flexjoint study"):
+        Study(other, SPACE, tuner="random", budget=2)
+    with pytest.raises(StudyError, match="directory"):
+        Study(tmp_path, SPACE, tuner="random", budget=2)
+    with pytest.raises(StudyError, match="not found"):
+        load_study(tmp_path / "missing.sqlite")
+
+
+def test_second_opener_gets_a_study_error(tmp_path):
+    path = tmp_path / "s.sqlite"
+    with Study(path, SPACE, tuner="random", budget=2):
+        with pytest.raises(StudyError, match="another process"):
+            Study(path, SPACE, tuner="random", budget=2)
+        code = (
+            "from flexjoint.tuning import Study, default_space\n"
+            "from flexjoint import StudyError\n"
+            "try:\n"
+            f"    Study({str(path)!r}, default_space('pd-pd'), tuner='random', budget=2)\n"
+            "except StudyError as e:\n"
+            "    print('LOCKED', e)\n"
+        )
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env={"PYTHONPATH": SRC, "PATH": "/usr/bin:/bin"}, check=True)
+        assert out.stdout.startswith("LOCKED") and "pid" in out.stdout
+    # released on close: can reopen
+    with Study(path, SPACE, tuner="random", budget=2) as st:
+        assert st.n_done == 0
+
+
+def test_export_csv(tmp_path):
+    path = tmp_path / "s.sqlite"
+    res = run_study(SPACE, path, tuner="random", seed=0, budget=6)
+    csv_path = export_csv(path, tmp_path / "s.csv")
+    rows = csv_path.read_text("utf-8").splitlines()
+    assert rows[0].startswith("episode,kp1,kd1,kp2,kd2,cost,objective,diverged")
+    assert len(rows) == 7
+    first = rows[1].split(",")
+    assert float(first[1]) == res.params[0]["kp1"]
+
+
+def test_bad_arguments():
+    with pytest.raises(ConfigError):
+        Study(None, SPACE, tuner="nope")
+    with pytest.raises(ValueError, match="budget"):
+        Study(None, SPACE, budget=0)
+    with pytest.raises(ValueError, match="seed"):
+        Study(None, SPACE, seed=-3)
+    with pytest.raises(ConfigError, match="noise"):
+        Study(None, SPACE, noise="loud")
+
+
+# ----------------------------------------------------------------------- CLI
+def test_cli_json_and_export(tmp_path, capsys):
+    study = tmp_path / "c.sqlite"
+    code = tune_main(["--controller", "pd-pd", "--study", str(study), "--budget", "6", "--seed", "2",
+                      "--tuner", "random", "--json", "--export", str(tmp_path / "c.csv"),
+                      "--gains-out", str(tmp_path / "g.toml"), "--no-progress"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("best_cost", "best_params", "episodes", "unstable_episodes", "wall_time_s"):
+        assert key in out
+    assert out["episodes"] == 6 and (tmp_path / "c.csv").exists()
+    from flexjoint import load_gains
+
+    spec = load_gains(tmp_path / "g.toml", "pd-pd")
+    assert spec.kp1 == out["best_params"]["kp1"]
+    # rerunning resumes (nothing left to run) and reports the same
+    assert tune_main(["--controller", "pd-pd", "--study", str(study), "--budget", "6", "--seed", "2",
+                      "--tuner", "random", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["best_params"] == out["best_params"]
+
+
+def test_cli_errors_are_one_line(tmp_path, capsys):
+    study = tmp_path / "c.sqlite"
+    assert tune_main(["--controller", "pd-pd", "--study", str(study), "--tuner", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexjoint: error: unknown tuner") and err.count("\n") == 1
+    assert tune_main(["--controller", "pd-pd"]) == 2  # --study missing
+    assert "--study" in capsys.readouterr().err
+
+
+def test_cli_fix_gains_runs_stage2(tmp_path, capsys):
+    study = tmp_path / "s2.sqlite"
+    assert tune_main(["--controller", "pd-fuzzy", "--study", str(study), "--budget", "3",
+                      "--tuner", "random", "--fix-gains", "paper", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["space"]["fixed"] == {"kp1": 52.19, "kd1": 10.18, "kp2": 144.5, "kd2": 8.636}
+    assert len(out["space"]["bounds"]) == 4
+
+
+def test_cli_interrupt_returns_130(tmp_path, capsys, monkeypatch):
+    def boom(self, params_list, seeds_list):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Objective, "evaluate_many", boom)
+    code = tune_main(["--controller", "pd-pd", "--study", str(tmp_path / "i.sqlite"),
+                      "--tuner", "random", "--budget", "5", "--json"])
+    cap = capsys.readouterr()
+    assert code == 130
+    assert "interrupted; rerun the same command to resume" in cap.err
+    assert json.loads(cap.out)["interrupted"] is True
+
+
+def test_lead_cli_dispatches_tune(tmp_path, capsys):
+    from flexjoint.cli import main
+
+    code = main(["tune", "--controller", "single-pd", "--study", str(tmp_path / "m.sqlite"),
+                 "--budget", "3", "--tuner", "random", "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 3 and (out["best_cost"] is None or math.isfinite(out["best_cost"]))

@@ -1,0 +1,186 @@
+from __future__ import annotations
+
+import builtins
+from typing import Any, ClassVar
+
+import numpy as np
+import pytest
+
+from flexjoint import ConfigError
+from flexjoint.tuning import (
+    DEFAULT_TUNER,
+    TUNERS,
+    Objective,
+    Tuner,
+    available_tuners,
+    default_space,
+    flr_space,
+    make_tuner,
+    register_tuner,
+    tuner_seed,
+)
+
+SPACE = default_space("pd-pd")
+ALL = ("paper", "random", "tpe", "cmaes", "de")
+
+
+def _drive(tuner: Tuner, obj: Objective, n: int) -> list[tuple[dict[str, float], float]]:
+    hist = []
+    for _ in range(n):
+        p = tuner.ask()
+        c = obj(p)
+        tuner.tell(p, c)
+        hist.append((p, c))
+    return hist
+
+
+def test_registry_and_default():
+    assert DEFAULT_TUNER == "paper"
+    assert set(ALL) <= set(available_tuners())
+    with pytest.raises(ConfigError, match="unknown tuner"):
+        make_tuner("bogus", SPACE, 0, 10)
+    with pytest.raises(ConfigError, match="unknown option"):
+        make_tuner("paper", SPACE, 0, 10, {"kapa": 1.0})
+
+
+def test_registry_is_extensible():
+    class Fixed(Tuner):
+        name = "fixed-test"
+        defaults: ClassVar[dict[str, Any]] = {}
+
+        def ask(self) -> dict[str, float]:
+            return dict.fromkeys(self.space.names, 1.0)
+
+        def _tell(self, params: dict[str, float], cost: float) -> None:
+            pass
+
+    register_tuner(Fixed)
+    try:
+        t = make_tuner("fixed-test", SPACE, 0, 3)
+        assert t.ask() == {"kp1": 1.0, "kd1": 1.0, "kp2": 1.0, "kd2": 1.0}
+        with pytest.raises(ConfigError, match="already registered"):
+            register_tuner(Fixed)
+    finally:
+        del TUNERS["fixed-test"]
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_asks_are_in_bounds_and_deterministic(name):
+    obj = Objective(SPACE)
+    a = _drive(make_tuner(name, SPACE, 5, 12), obj, 12)
+    b = _drive(make_tuner(name, SPACE, 5, 12), obj, 12)
+    assert a == b
+    for p, _ in a:
+        assert SPACE.contains(p)
+    c = _drive(make_tuner(name, SPACE, 6, 12), obj, 12)
+    assert c != a
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_restore_reaches_the_same_state(name):
+    obj = Objective(SPACE)
+    ref = make_tuner(name, SPACE, 3, 14)
+    hist = _drive(ref, obj, 10)
+    nxt = [ref.ask() for _ in range(1)]
+    fresh = make_tuner(name, SPACE, 3, 14)
+    fresh.restore(hist, ref_snapshot := None)  # replay path
+    assert [fresh.ask()] == nxt
+    # snapshot path (where the tuner has one)
+    ref2 = make_tuner(name, SPACE, 3, 14)
+    hist2 = _drive(ref2, obj, 10)
+    snap = ref2.snapshot()
+    nxt2 = ref2.ask()
+    fresh2 = make_tuner(name, SPACE, 3, 14)
+    fresh2.restore(hist2, snap)
+    assert fresh2.ask() == nxt2
+    for t in (ref, fresh, ref2, fresh2):
+        t.close()
+    assert ref_snapshot is None
+
+
+def test_replay_detects_a_foreign_history():
+    from flexjoint import StudyError
+
+    t = make_tuner("random", SPACE, 0, 5)
+    with pytest.raises(StudyError, match="replay differs"):
+        t.restore([({"kp1": 1.0, "kd1": 1.0, "kp2": 1.0, "kd2": 1.0}, 3.0)], None)
+
+
+def test_paper_tuner_equals_bayes_opt_maximize():
+    """ask/tell reproduces bayes_opt's own maximize(init_points=5) point for point."""
+    from bayes_opt import BayesianOptimization, acquisition
+    from threadpoolctl import threadpool_limits
+
+    obj = Objective(SPACE)
+    mine = _drive(make_tuner("paper", SPACE, tuner_seed(3), 8), obj, 8)
+    with threadpool_limits(1):
+        opt = BayesianOptimization(
+            f=lambda **p: -obj(p), pbounds=dict(SPACE.bounds),
+            acquisition_function=acquisition.UpperConfidenceBound(kappa=2.576),
+            random_state=tuner_seed(3), verbose=0, allow_duplicate_points=True)
+        opt.maximize(init_points=5, n_iter=3)
+    theirs = [{k: float(v) for k, v in r["params"].items()} for r in opt.res]
+    assert [p for p, _ in mine] == theirs
+    assert [-c for _, c in mine] == [r["target"] for r in opt.res]
+
+
+def test_paper_tuner_first_points_are_random_samples():
+    t = make_tuner("paper", SPACE, 11, 10)
+    rs = np.random.RandomState(11)
+    for _ in range(5):
+        p = t.ask()
+        expected = [rs.uniform(lo, hi) for lo, hi in SPACE.bounds.values()]
+        assert list(p.values()) == expected
+        t.tell(p, 1.0)
+
+
+def test_de_batches_whole_generations_and_restarts():
+    space = default_space("single-pd")
+    obj = Objective(space)
+    t = make_tuner("de", space, 0, 10_000, {"popsize": 5, "tol": 0.5})
+    first = t.ask_batch(100)
+    assert len(first) == 10  # popsize × dim
+    with pytest.raises(ConfigError, match="current generation"):
+        t.ask_batch(1)
+    for p in first:
+        t.tell(p, obj(p))
+    n = len(first)
+    while t.restarts == 0 and n < 3000:
+        batch = t.ask_batch(100)
+        for p in batch:
+            t.tell(p, obj(p))
+        n += len(batch)
+    assert t.restarts >= 1
+    t.close()
+
+
+def test_de_must_be_told_in_order():
+    t = make_tuner("de", SPACE, 0, 100)
+    a, b = t.ask(), t.ask()
+    with pytest.raises(ConfigError, match="in order"):
+        t.tell(b, 1.0)
+    t.tell(a, 1.0)
+    t.close()
+
+
+def test_optuna_missing_gives_install_hint(monkeypatch):
+    real_import = builtins.__import__
+
+    def fake(name: str, *args: Any, **kwargs: Any) -> Any:
+        if name == "optuna" or name.startswith("optuna."):
+            raise ImportError("no optuna")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+    with pytest.raises(ConfigError, match=r"pip install 'flexjoint\[optuna\]'"):
+        make_tuner("tpe", SPACE, 0, 10)
+
+
+def test_tuners_work_on_the_8_bound_space():
+    from flexjoint import paper_preset
+
+    space = flr_space("fuzzy-fuzzy", paper_preset("pd-pd"))
+    obj = Objective(space)
+    for name in ("random", "paper", "tpe"):
+        hist = _drive(make_tuner(name, space, 0, 7), obj, 7)
+        assert all(space.contains(p) for p, _ in hist)
