@@ -56,6 +56,9 @@ def main() -> None:
     ap.add_argument("--output", default=None, help="write the figures as JSON here")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-protocol", action="store_true")
+    ap.add_argument("--parts", default="1234", help="which parts to run, e.g. 34")
+    ap.add_argument("--disturbances", default="none,uniform",
+                    help="disturbances of part 2, comma-separated")
     ns = ap.parse_args()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     seeds = list(range(3 if ns.quick else 10))
@@ -68,7 +71,7 @@ def main() -> None:
 
     # 1. per-tuner study time (serial, one process: clean timings)
     per_tuner = []
-    for tuner in ("paper", "random", "tpe", "cmaes", "de"):
+    for tuner in [] if "1" not in ns.parts else ("paper", "random", "tpe", "cmaes", "de"):
         r = _study((tuner, "pd-pd", 0, 150, "none"))
         per_tuner.append(r)
         print(f"[1] {tuner:7s} 150 ep: wall {r['wall_time_s']:.2f} s  sim {r['sim_time_s']:.3f} s  "
@@ -78,8 +81,8 @@ def main() -> None:
     # 2. convergence over seeds (paper, random, each 150)
     conv: dict[str, Any] = {}
     with ProcessPoolExecutor(ns.workers, mp_context=ctx) as ex:
-        for tuner in ("paper", "random"):
-            for dist in ("none", "uniform"):
+        for tuner in ("paper", "random") if "2" in ns.parts else ():
+            for dist in ns.disturbances.split(","):
                 jobs = [(tuner, "pd-pd", s, 150, dist) for s in seeds]
                 res = list(ex.map(_study, jobs))
                 key = f"{tuner}/{dist}"
@@ -98,7 +101,7 @@ def main() -> None:
     # 3. DE global reference, no disturbance, a few seeds
     ref = []
     with ProcessPoolExecutor(ns.workers, mp_context=ctx) as ex:
-        for ctrl in ("pd-pd", "single-pd"):
+        for ctrl in ("pd-pd", "single-pd") if "3" in ns.parts else ():
             res = list(ex.map(_study, [("de", ctrl, s, de_budget, "none") for s in (0, 1, 2)]))
             for r in res:
                 print(f"[3] de {ctrl} seed {r['seed']} {de_budget} ep: best J {r['best_cost']:.6f} "
@@ -107,7 +110,7 @@ def main() -> None:
     out["de_reference"] = ref
 
     # 4. the whole protocol
-    if not (ns.quick or ns.skip_protocol):
+    if "4" in ns.parts and not (ns.quick or ns.skip_protocol):
         for parallel in (True,):
             p = tune_paper_protocol(budget=150, parallel=parallel)
             out[f"protocol_parallel={parallel}"] = {

@@ -21,6 +21,7 @@ import itertools
 import json
 import math
 import pickle
+import sqlite3
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -48,7 +49,7 @@ from flexjoint import (
 from flexjoint.analysis import analyze, analyze_to_json
 from flexjoint.cli import strict_json
 from flexjoint.disturbances import DISTURBANCES
-from flexjoint.errors import ConfigError, FlexjointError, ParameterError
+from flexjoint.errors import ConfigError, FlexjointError, ParameterError, StudyError
 from flexjoint.fuzzy import DE_DOMAIN, E_DOMAIN, flr, membership
 from flexjoint.references import REFERENCES
 
@@ -77,6 +78,18 @@ def assert_sane(res: Any) -> None:
 
 
 # ============================================================ bad-input corpus (API)
+
+def _tuning() -> Any:
+    import flexjoint.tuning
+
+    return flexjoint.tuning
+
+
+def _study(path: Path | None, **kwargs: Any) -> Any:
+    t = _tuning()
+    with t.Study(path, t.default_space("pd-pd"), **kwargs) as st:
+        return st
+
 
 def _gains_file(tmp: Path, text: str | bytes) -> Path:
     p = tmp / "gains.toml"
@@ -166,6 +179,21 @@ API_BAD: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     ("analyze-single-pd-kp0", lambda t: analyze(ControllerSpec("single-pd", kp=0.0, kd=1.0)), ParameterError,
      "kp > 0"),
     ("analyze-not-a-spec", lambda t: analyze("pd-pd"), ConfigError, "ControllerSpec"),
+    # tuning studies
+    ("study-unknown-tuner", lambda t: _study(None, tuner="grid"), ConfigError, "unknown tuner 'grid'"),
+    ("study-not-a-space", lambda t: _tuning().Study(None, "pd-pd"), ConfigError, "SearchSpace"),
+    ("study-budget-zero", lambda t: _study(None, budget=0), ParameterError, "budget must be a positive integer"),
+    ("study-budget-fraction", lambda t: _study(None, budget=2.5), ParameterError, "budget"),
+    ("study-seed-negative", lambda t: _study(None, seed=-1), ParameterError, "[0, 2**63 - 1]"),
+    ("study-noise", lambda t: _study(None, noise="pink"), ConfigError, "unknown noise mode"),
+    ("study-path-directory", lambda t: _study(t), StudyError, "is a directory"),
+    ("study-not-sqlite", lambda t: _study(_gains_file(t, PDPD_TOML)), StudyError, "not a flexjoint study"),
+    ("space-unknown-controller", lambda t: _tuning().default_space("lqr"), ConfigError, "unknown controller"),
+    ("space-reversed-bounds", lambda t: _tuning().default_space("pd-pd").with_bounds({"kp1": (5.0, 1.0)}),
+     ConfigError, "lower < upper"),
+    ("load-study-missing", lambda t: _tuning().load_study(t / "none.db"), StudyError, "not found"),
+    ("load-study-not-sqlite", lambda t: _tuning().load_study(_gains_file(t, PDPD_TOML)), StudyError,
+     "not a flexjoint study"),
 ]
 
 #: Cases that expose bugs or missing validation in src (each documented in the reason).
@@ -228,8 +256,6 @@ def test_api_bad_input_known_bugs(
 
 
 def test_error_hierarchy_is_documented() -> None:
-    from flexjoint.errors import StudyError
-
     for cls in (ParameterError, ConfigError):
         assert issubclass(cls, FlexjointError) and issubclass(cls, ValueError)
     assert issubclass(StudyError, FlexjointError)
@@ -526,6 +552,69 @@ def test_trajectory_json_round_trip(spec: ControllerSpec, plant: PlantParams) ->
     assert PlantParams.from_mapping(data["plant"]) == plant
     assert Reference.from_mapping(data["reference"]) == traj.reference
     assert Disturbance.from_mapping(data["disturbance"]) == traj.disturbance
+
+
+# ============================================================ damaged study files
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    t = _tuning()
+    path = tmp_path_factory.mktemp("study") / "s.db"
+    t.run_study(t.default_space("pd-pd"), path, tuner="paper", seed=0, budget=4)
+    return path.read_bytes()
+
+
+def _open_damaged(tmp: Path, raw: bytes) -> tuple[str, Exception | None]:
+    """Write ``raw`` as a study file; return (integrity_check result, error from opening it)."""
+    path = tmp / "damaged.db"
+    for p in tmp.glob("damaged.db*"):
+        p.unlink()
+    path.write_bytes(raw)
+    conn = sqlite3.connect(path.as_uri() + "?mode=ro", uri=True)
+    try:
+        check = str(conn.execute("PRAGMA quick_check").fetchone()[0])
+    except sqlite3.DatabaseError as exc:
+        check = f"error: {exc}"
+    finally:
+        conn.close()
+    try:
+        t = _tuning()
+        with t.Study(path, t.default_space("pd-pd"), tuner="paper", seed=0, budget=4):
+            pass
+    except Exception as exc:  # inspected by the caller
+        return check, exc
+    return check, None
+
+
+def _page_size(raw: bytes) -> int:
+    size = int.from_bytes(raw[16:18], "big")
+    return 65536 if size == 1 else size
+
+
+def test_damaged_study_pages_give_study_errors(small_study: bytes, tmp_path: Path) -> None:
+    """Overwrite each page in turn: opening gives a StudyError or a healthy study, never another error."""
+    page = _page_size(small_study)
+    for n in range(len(small_study) // page):
+        raw = bytearray(small_study)
+        raw[n * page:(n + 1) * page] = bytes(range(256)) * (page // 256)
+        _check, exc = _open_damaged(tmp_path, bytes(raw))
+        assert exc is None or isinstance(exc, StudyError), (n, repr(exc))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "tuning/study.py Study._open/_connect: no PRAGMA quick_check/integrity_check on open, so a study file "
+    "whose damage lies in a page the loader does not read (e.g. an overflow page of an old tuner_state) is "
+    "accepted and resumed; expected StudyError for every file SQLite itself reports as corrupt"))
+def test_every_corrupt_study_is_refused(small_study: bytes, tmp_path: Path) -> None:
+    page = _page_size(small_study)
+    accepted = []
+    for n in range(1, len(small_study) // page):
+        raw = bytearray(small_study)
+        raw[n * page:(n + 1) * page] = bytes(range(256)) * (page // 256)
+        check, exc = _open_damaged(tmp_path, bytes(raw))
+        if check != "ok" and exc is None:
+            accepted.append(n + 1)
+    assert accepted == [], f"corrupt pages accepted: {accepted}"
 
 
 # ============================================================ untrusted files

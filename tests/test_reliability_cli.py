@@ -17,7 +17,11 @@ them to files, ``analyze``, ``tune`` and ``reproduce``. See ``docs/reliability.m
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import shutil
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -59,8 +63,20 @@ FILES: dict[str, str | bytes] = {
     "keep.txt": "keep me\n",
     "not_a_study.db": "this is not a SQLite database\n",
     "truncated.db": b"SQLite format 3\x00" + b"\x00" * 84,
+    # search-space files (SearchSpace.from_toml)
+    "good_space.toml": "[bounds]\nkp1 = [45.0, 60.0]\nkd1 = [8.0, 12.0]\nkp2 = [135.0, 150.0]\nkd2 = [7.0, 10.0]\n",
+    "space_reversed.toml": "[bounds]\nkp1 = [10.0, 1.0]\n",
+    "space_unknown.toml": "[bounds]\nki = [0.0, 1.0]\n",
+    "space_unused.toml": "[bounds]\nflr1_kp_l = [0.1, 20.0]\n",
+    "space_nan.toml": "[bounds]\nkd2 = [nan, 1.0]\n",
+    "space_all_fixed.toml": "[fixed]\nkp1 = 1.0\nkd1 = 1.0\nkp2 = 1.0\nkd2 = 1.0\n",
+    "space_top_level.toml": "kp1 = [0.0, 1.0]\n",
+    "space_table.toml": "[bounds]\nkp1 = {lo = 0.0, hi = 1.0}\n",
+    "space_huge_int.toml": "[bounds]\nkp1 = [0, 1" + "0" * 400 + "]\n",
 }
 DIRS = ("adir", "adir/inner")
+#: The studies below are made with the paper's tuner; name it (the default tuner may change).
+PAPER = ("--tuner", "paper")
 
 #: (id, argv, substring of the error line). ``{d}`` is the scratch directory.
 CASES: list[tuple[str, list[str], str]] = [
@@ -133,6 +149,94 @@ CASES: list[tuple[str, list[str], str]] = [
     ("rep-tuning-disturbance", ["reproduce", "--output", "{d}/res", "--tuning-disturbance", "gauss"],
      "invalid choice: 'gauss'"),
     ("rep-budget-text", ["reproduce", "--output", "{d}/res", "--budget", "many"], "invalid int value"),
+    # ---- tune: names and values
+    ("tune-unknown-tuner", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--tuner", "gridsearch"],
+     "unknown tuner 'gridsearch'; choose one of"),
+    ("tune-unknown-controller", ["tune", "--controller", "pid", "--study", "{d}/new.db"], "invalid choice: 'pid'"),
+    ("tune-no-study", ["tune", "--controller", "pd-pd"], "required: --study"),
+    ("tune-no-controller", ["tune", "--study", "{d}/new.db"], "required: --controller"),
+    ("tune-budget-zero", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--budget", "0"],
+     "budget must be a positive integer"),
+    ("tune-budget-negative", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--budget", "-3"],
+     "budget must be a positive integer"),
+    ("tune-budget-text", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--budget", "ten"],
+     "invalid int value: 'ten'"),
+    ("tune-seed-negative", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--seed", "-1"],
+     "[0, 2**63 - 1]"),
+    ("tune-seed-too-large", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--seed", str(2**63)],
+     "[0, 2**63 - 1]"),
+    ("tune-repeats-zero", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--repeats", "0"],
+     "repeats must be a positive integer"),
+    ("tune-penalty-nan", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--penalty", "nan"],
+     "penalty must be finite"),
+    ("tune-penalty-negative", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--penalty", "-1"],
+     "penalty must be positive"),
+    ("tune-amplitude-inf", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--disturbance", "uniform",
+                            "--amplitude", "inf"], "amplitude must be finite"),
+    ("tune-tuner-option-unknown", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                   "--tuner-option", "foo=1"], "unknown option(s) foo"),
+    ("tune-tuner-option-malformed", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                     "--tuner-option", "kappa"], "KEY=VALUE"),
+    ("tune-export-directory", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--export", "{d}/adir"],
+     "is a directory"),
+    ("tune-gains-out-directory", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                  "--gains-out", "{d}/adir"], "is a directory"),
+    # ---- tune: search-space and gains files
+    ("tune-space-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--space", "{d}/no.toml"],
+     "search-space file"),
+    ("tune-space-malformed", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                              "--space", "{d}/malformed.toml"], "not valid TOML"),
+    ("tune-space-reversed", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                             "--space", "{d}/space_reversed.toml"], "lower < upper"),
+    ("tune-space-unknown", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                            "--space", "{d}/space_unknown.toml"], "unknown parameter(s) 'ki'"),
+    ("tune-space-unused", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                           "--space", "{d}/space_unused.toml"], "not used by controller 'pd-pd'"),
+    ("tune-space-nan", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--space", "{d}/space_nan.toml"],
+     "must be finite"),
+    ("tune-space-all-fixed", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                              "--space", "{d}/space_all_fixed.toml"], "no free parameter"),
+    ("tune-space-top-level", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                              "--space", "{d}/space_top_level.toml"], "unknown key(s) 'kp1'"),
+    ("tune-fix-gains-missing", ["tune", "--controller", "fuzzy-fuzzy", "--study", "{d}/new.db",
+                                "--fix-gains", "{d}/no.toml"], "not found"),
+    ("tune-fix-gains-single-pd", ["tune", "--controller", "single-pd", "--study", "{d}/new.db",
+                                  "--fix-gains", "paper"], "single-pd has none"),
+    # ---- tune: study files (the existing study must stay byte-identical)
+    ("tune-study-directory", ["tune", "--controller", "pd-pd", "--study", "{d}/adir"], "is a directory"),
+    ("tune-study-parent-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/nodir/s.db"], "does not exist"),
+    ("tune-study-parent-is-file", ["tune", "--controller", "pd-pd", "--study", "{d}/keep.txt/s.db"],
+     "does not exist"),
+    ("tune-study-text", ["tune", "--controller", "pd-pd", "--study", "{d}/not_a_study.db"],
+     "is not a flexjoint study"),
+    ("tune-study-truncated", ["tune", "--controller", "pd-pd", "--study", "{d}/truncated.db"],
+     "is not a flexjoint study"),
+    ("tune-study-gains-file", ["tune", "--controller", "pd-pd", "--study", "{d}/pdpd.toml"],
+     "is not a flexjoint study"),
+    ("tune-study-other-controller", ["tune", "--controller", "fuzzy-fuzzy", "--study", "{d}/study.db", *PAPER,
+                                     "--budget", "4"], "another controller ('pd-pd', not 'fuzzy-fuzzy')"),
+    ("tune-study-other-seed", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                               "--seed", "1"], "another seed (0, not 1)"),
+    ("tune-study-other-tuner", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                                "--tuner", "random"], "another tuner"),
+    ("tune-study-other-space", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                                "--space", "{d}/good_space.toml"], "another search space"),
+    ("tune-study-other-objective", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                                    "--disturbance", "uniform"], "another objective settings"),
+    ("tune-study-other-repeats", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                                  "--repeats", "2"], "repeats"),
+    ("tune-study-other-options", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                                  "--tuner-option", "kappa=1.0"], "another tuner options"),
+    ("tune-study-missing-episode", ["tune", "--controller", "pd-pd", "--study", "{d}/gap.db", *PAPER, "--budget", "4"],
+     "missing episode 2"),
+    ("tune-study-damaged-params", ["tune", "--controller", "pd-pd", "--study", "{d}/junk.db", *PAPER, "--budget", "4"],
+     "damaged trials"),
+    ("tune-study-damaged-definition", ["tune", "--controller", "pd-pd", "--study", "{d}/definition.db", *PAPER,
+                                       "--budget", "4"], "damaged study definition"),
+    ("tune-study-future-schema", ["tune", "--controller", "pd-pd", "--study", "{d}/schema.db", *PAPER, "--budget", "4"],
+     "schema 99"),
+    ("tune-study-corrupt-page", ["tune", "--controller", "pd-pd", "--study", "{d}/corrupt.db", *PAPER, "--budget", "4"],
+     "malformed"),
     # ---- top level
     ("top-unknown-command", ["optimize"], "invalid choice: 'optimize'"),
     ("top-no-command", [], "required"),
@@ -158,6 +262,42 @@ CASES_XFAIL: list[tuple[str, list[str], str, str]] = [
     ("sim-bad-seed-no-output-dir", ["simulate", "--seed", "-4", "--output", "{d}/new_run"], "seed",
      "cli._run_simulate: prepare_output_dir(--output) runs before the seed (and --x0) are validated inside "
      "simulate(), so a rejected run leaves an empty new_run/ directory behind"),
+    ("tune-export-dir-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--budget", "1",
+                                 "--no-progress", "--export", "{d}/nodir/e.csv"], "--export",
+     "tuning/cli.py run_tune: --export in a missing directory is not checked up front; after the whole study "
+     "has run, StudyResult.to_csv raises a bare FileNotFoundError (traceback, exit 1) and new.db is left"),
+    ("tune-gains-out-dir-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/good.db", *PAPER, "--budget", "3",
+                                    "--space", "{d}/good_space.toml", "--no-progress",
+                                    "--gains-out", "{d}/nodir/g.toml"], "--gains-out",
+     "tuning/cli.py run_tune: --gains-out in a missing directory is not checked up front; Path.write_text "
+     "raises a bare FileNotFoundError after the study (traceback, exit 1)"),
+    ("tune-space-table-pair", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                               "--space", "{d}/space_table.toml"], "pair",
+     "tuning/space.py SearchSpace.with_bounds: 'kp1 = {lo = 0.0, hi = 1.0}' passes the length check and "
+     "pair[0] raises a bare KeyError(0) (traceback) instead of ConfigError 'must be a pair [lower, upper]'"),
+    ("tune-space-huge-int", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                             "--space", "{d}/space_huge_int.toml"], "kp1",
+     "_validate.as_real via tuning/space.py: an integer bound 10**400 raises a bare OverflowError (traceback)"),
+    ("tune-study-params-not-a-table", ["tune", "--controller", "pd-pd", "--study", "{d}/listparams.db", *PAPER,
+                                       "--budget", "4"], "damaged trials",
+     "tuning/study.py _read_trials: a trial whose params JSON is a list ([1, 2]) raises a bare "
+     "AttributeError ('list' object has no attribute 'items'), which the except clause does not catch"),
+    ("tune-study-bad-tuner-state", ["tune", "--controller", "pd-pd", "--study", "{d}/badstate.db", *PAPER,
+                                    "--budget", "5", "--no-progress"], "tuner state",
+     "tuning/tuners.py PaperTuner.restore: a stored tuner_state without 'random_state' (a damaged or "
+     "edited study) raises a bare KeyError('random_state') from Study.run (traceback, exit 1); expected "
+     "a StudyError, or a replay of the history ignoring the bad snapshot"),
+    ("tune-study-definition-deleted", ["tune", "--controller", "pd-pd", "--study", "{d}/nodefinition.db", *PAPER,
+                                       "--budget", "4"], "study",
+     "tuning/study.py Study._open: a file whose study row was deleted but which still holds trials is taken "
+     "as a new study: a fresh definition is written next to the old trials and they are adopted (exit 0, "
+     "file modified); expected StudyError 'holds trials but no study definition'"),
+    ("tune-study-other-sqlite", ["tune", "--controller", "pd-pd", "--study", "{d}/other.sqlite"],
+     "not a flexjoint study",
+     "tuning/study.py _connect: 'PRAGMA journal_mode=WAL' runs before _read_definition checks the tables, so "
+     "a foreign SQLite database given as --study is switched to WAL (header bytes 18-19 and the change "
+     "counter rewritten) although the command then fails with 'not a flexjoint study'; expected the file "
+     "byte-identical"),
     ("ana-gains-huge", ["analyze", "--gains", "{d}/huge_gain.toml"], "gain",
      "analysis/linear.py transfer_function: gains of 1e200 overflow the denominator and np.roots raises a bare "
      "numpy.linalg.LinAlgError: traceback instead of a result or exit 2"),
@@ -173,12 +313,60 @@ def _snapshot(root: Path) -> dict[str, bytes | None]:
     return out
 
 
+def _quiet_main(argv: list[str]) -> int:
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return main(argv)
+
+
+def _edit(src: Path, dst: Path, *sql: str) -> None:
+    shutil.copy(src, dst)
+    conn = sqlite3.connect(dst)
+    try:
+        for stmt in sql:
+            conn.execute(stmt)
+        conn.commit()
+    finally:
+        conn.close()
+
+
+@pytest.fixture(scope="module")
+def study_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+    """Study files for the corpus: two real studies and damaged or foreign variants."""
+    d = tmp_path_factory.mktemp("studies")
+    (d / "good_space.toml").write_text(str(FILES["good_space.toml"]), encoding="utf-8")
+    study = d / "study.db"
+    assert _quiet_main(["tune", "--controller", "pd-pd", "--budget", "4", "--study", str(study), *PAPER,
+                        "--no-progress"]) == 0
+    assert _quiet_main(["tune", "--controller", "pd-pd", "--budget", "3", "--study", str(d / "good.db"), *PAPER,
+                        "--space", str(d / "good_space.toml"), "--no-progress"]) == 0
+    _edit(study, d / "gap.db", "DELETE FROM trials WHERE idx = 2")
+    _edit(study, d / "junk.db", "UPDATE trials SET params = '{junk' WHERE idx = 1")
+    _edit(study, d / "listparams.db", "UPDATE trials SET params = '[1, 2]' WHERE idx = 1")
+    _edit(study, d / "definition.db", "UPDATE study SET space = '[['")
+    _edit(study, d / "schema.db", "UPDATE study SET schema_version = 99")
+    _edit(study, d / "badstate.db", "UPDATE trials SET tuner_state = '{\"x\": 1}' WHERE idx = 3")
+    _edit(study, d / "nodefinition.db", "DELETE FROM study")
+    conn = sqlite3.connect(d / "other.sqlite")
+    conn.execute("CREATE TABLE results (name TEXT, value REAL)")
+    conn.commit()
+    conn.close()
+    raw = bytearray(study.read_bytes())
+    page = int.from_bytes(raw[16:18], "big")
+    raw[page:2 * page] = bytes(range(256)) * (page // 256)  # page 2: the study table
+    (d / "corrupt.db").write_bytes(bytes(raw))
+    names = ["study.db", "good.db", "gap.db", "junk.db", "listparams.db", "definition.db", "schema.db",
+             "badstate.db", "nodefinition.db", "other.sqlite", "corrupt.db"]
+    for n in names:
+        assert not (d / f"{n}-wal").exists()
+    return {n: (d / n).read_bytes() for n in names}
+
+
 @pytest.fixture
-def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, study_files: dict[str, bytes]) -> Path:
     """A scratch directory with the corpus files, also the working directory."""
     for d in DIRS:
         (tmp_path / d).mkdir(parents=True, exist_ok=True)
-    for name, content in FILES.items():
+    for name, content in {**FILES, **study_files}.items():
         path = tmp_path / name
         if isinstance(content, bytes):
             path.write_bytes(content)
@@ -226,7 +414,7 @@ def test_bad_input_known_bugs(case: str, argv: list[str], needle: str, scratch: 
 
 def test_corpus_is_large_enough() -> None:
     commands = {c[1][0] for c in CASES if c[1]}
-    assert {"simulate", "analyze", "reproduce"} <= commands
+    assert {"simulate", "analyze", "tune", "reproduce"} <= commands
     assert len(CASES) >= 30
 
 
@@ -270,7 +458,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
 
 SUBPROCESS_CASES = [
     (["analyze", "--gains", "{d}/unknown_key.toml"], "unknown key(s) 'ki'"),
-    (["simulate", "--seed", "-1", "--output", "{d}/out"], "seed"),
+    (["tune", "--controller", "fuzzy-fuzzy", "--study", "{d}/study.db", *PAPER, "--budget", "4"], "another controller"),
     (["reproduce", "--output", "{d}/keep.txt"], "not a directory"),
 ]
 
@@ -318,3 +506,21 @@ def test_simulate_does_not_follow_symlinks_out_of_the_output(scratch: Path,
     main(["simulate", "--controller", "pd-pd", "--output", str(out), "--json"])
     capsys.readouterr()
     assert victim.read_text(encoding="utf-8") == "keep me\n"
+
+
+@pytest.mark.slow
+def test_reproduce_into_a_folder_with_foreign_studies(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``reproduce --output DIR`` where DIR holds a study made with other settings: exit 2, study untouched."""
+    out = scratch / "results"
+    studies = out / "studies" / "paper"
+    studies.mkdir(parents=True)
+    foreign = studies / "stage1_pd-pd.sqlite"
+    shutil.copy(scratch / "study.db", foreign)
+    before = foreign.read_bytes()
+    rc = main(["reproduce", "--quick", "--output", str(out), "--no-progress"])
+    cap = capsys.readouterr()
+    assert rc == 2
+    last = cap.err.strip().splitlines()[-1]
+    assert last.startswith("flexjoint: error: ") and "stage1_pd-pd.sqlite" in last and "another" in last
+    assert "Traceback" not in cap.err
+    assert foreign.read_bytes() == before

@@ -22,7 +22,7 @@ def test_protocol_serial_with_files(tmp_path):
     assert list(res.studies) == list(PROTOCOL_STUDIES)
     stage1 = res.studies["stage1"]
     stage2 = res.studies["stage2"]
-    assert stage2.space.fixed == {k: v for k, v in stage1.best_params.items()}
+    assert stage2.space.fixed == dict(stage1.best_params)
     assert stage2.space.dim == 8
     assert res.studies["fuzzy-pd"].space.dim == 4 and res.studies["pd-fuzzy"].space.dim == 4
     assert res.studies["single-pd"].space.names == ("kp", "kd")

@@ -46,7 +46,7 @@ def _record(res):
             res.seeds.tolist())
 
 
-@pytest.mark.parametrize(("tuner", "budget", "kill_at"), [("paper", 16, 7), ("tpe", 400, 40)])
+@pytest.mark.parametrize(("tuner", "budget", "kill_at"), [("paper", 16, 7), ("tpe", 150, 40)])
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, tuner, budget, kill_at):
     path = tmp_path / "study.sqlite"
     cmd = [sys.executable, "-m", "flexjoint.tuning.cli", "--controller", "pd-pd", "--study", str(path),

@@ -35,7 +35,8 @@ def _drive(tuner: Tuner, obj: Objective, n: int) -> list[tuple[dict[str, float],
 
 
 def test_registry_and_default():
-    assert DEFAULT_TUNER == "paper"
+    assert DEFAULT_TUNER == "safe-bo"  # flexjoint's default; "paper" stays the faithful reproduction
+    assert "paper" in available_tuners()
     assert set(ALL) <= set(available_tuners())
     with pytest.raises(ConfigError, match="unknown tuner"):
         make_tuner("bogus", SPACE, 0, 10)

@@ -59,7 +59,7 @@ class ReproduceOptions:
     seed : int
         Master seed: tuning studies and evaluation disturbances derive from it.
     budget : int, optional
-        Episodes per tuning stage (default 150, or 12 with ``quick``).
+        Episodes per tuning stage (default 150, or 30 with ``quick``).
     eval_seeds : int, optional
         Disturbance seeds per evaluation (default 20, or 4 with ``quick``).
     tuning_disturbance : str
@@ -89,7 +89,7 @@ class ReproduceOptions:
     @property
     def stage_budget(self) -> int:
         """Episodes per tuning stage."""
-        return self.budget or (12 if self.quick else 150)
+        return self.budget or (30 if self.quick else 150)
 
     @property
     def n_eval_seeds(self) -> int:
@@ -169,8 +169,10 @@ def _tune(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
         res = tune_paper_protocol(
             tuner=tuner, seed=opts.seed, budget=opts.stage_budget,
             disturbance=opts.tuning_disturbance, study_dir=run.out / "studies" / tuner,
-            progress=opts.progress,
+            progress=opts.progress, parallel=True,
         )
+        if res.interrupted:
+            raise KeyboardInterrupt
         out[tuner] = res
         run.log(f"[reproduce]   done in {time.perf_counter() - t0:.1f} s")
     return out
@@ -356,6 +358,13 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "paper_protocol": dict(protocol["paper"].specs),
         "flexjoint": dict(protocol[DEFAULT_TUNER].specs),
     }
+    # A safe tuner refuses a box without certified-stable gains (single PD: none exists in
+    # the simulated loop); that column then shows the paper protocol's gains, flagged.
+    not_tuned = {}
+    for name in CONTROLLERS:
+        if name not in specs["flexjoint"]:
+            specs["flexjoint"][name] = specs["paper_protocol"][name]
+            not_tuned[name] = next(iter(protocol[DEFAULT_TUNER].skipped.values()), "not tuned")
     t_tune = time.perf_counter() - t_start
     run.log("[reproduce] evaluating the three parameter sets …")
     evaluation = {key: _evaluate(group, seeds) for key, group in specs.items()}
@@ -379,10 +388,11 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
             "tuners": {"paper_protocol": "paper", "flexjoint": DEFAULT_TUNER},
         },
         "tuned_values": {key: {n: group[n].to_mapping() for n in CONTROLLERS} for key, group in specs.items()},
-        "studies": {t: r.summary_dict() for t, r in protocol.items()},
+        "studies": {t: _study_summary(r) for t, r in protocol.items()},
         "evaluation": evaluation,
         "stability": stability,
         "single_pd": single_info,
+        "flexjoint_not_tuned": not_tuned,
         "figures": figures,
         "timing_s": {"tuning": t_tune},
     }
@@ -400,13 +410,38 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     return results
 
 
+def _study_summary(res: Any) -> dict[str, Any]:
+    """What the report needs of one protocol run (every study's outcome and timing)."""
+    return {
+        "wall_time_s": res.wall_time_s,
+        "sim_time_s": res.sim_time_s,
+        "tuner_time_s": res.tuner_time_s,
+        "skipped": dict(res.skipped),
+        "stages": {
+            name: {
+                "controller": st.controller,
+                "best_cost": st.best_cost,
+                "best_params": st.best_params,
+                "episodes": st.episodes,
+                "unstable_episodes": st.unstable_episodes,
+                "wall_time_s": st.wall_time_s,
+                "sim_time_s": st.sim_time_s,
+                "tuner_time_s": st.tuner_time_s,
+                "best_so_far": st.best_so_far.tolist(),
+            }
+            for name, st in res.studies.items()
+        },
+    }
+
+
 def _convergence_figures(run: _Run, protocol: dict[str, Any]) -> dict[str, str]:
     from .plots import plot_convergence_curves
 
     names = {}
     for stage, title in (("stage1", "stage 1: cascaded PD gains (pd-pd)"),
                          ("stage2", "stage 2: FLR bounds (fuzzy-fuzzy)")):
-        curves = {f"tuner '{t}'": np.asarray(r.best_so_far(stage)) for t, r in protocol.items()}
+        curves = {f"tuner '{t}'": np.asarray(r.studies[stage].best_so_far)
+                  for t, r in protocol.items() if stage in r.studies}
         names[stage] = run.fig(plot_convergence_curves(
             curves, run.out / f"convergence_{stage}", title=f"convergence, {title}",
             formats=("png", "svg")))

@@ -114,6 +114,9 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add(_table(["parameter", *(TITLES[s] for s in SETS)], rows) + "\n")
     add("Note: the stage-2 bounds of the reproduced/flexjoint fuzzy controllers sit on top of *their own* "
         "stage-1 gains (the `fuzzy-fuzzy` gains equal the `pd-pd` row above).\n")
+    for name, why in r.get("flexjoint_not_tuned", {}).items():
+        add(f"flexjoint's tuner did not tune `{name}`: {why} Its column repeats the paper protocol's "
+            f"values for `{name}`.\n")
 
     # ------------------------------------------------------------------ convergence
     add("## 2. Bayesian-optimization convergence\n")
@@ -121,6 +124,8 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add(_img(fig["convergence"]["stage2"], "convergence stage 2") + "\n")
     srows = []
     for tuner, s in r["studies"].items():
+        for stage, why in s.get("skipped", {}).items():
+            srows.append([tuner, stage + " (not run)", None, 0, 0, None])
         for stage, d in s["stages"].items():
             srows.append([tuner, stage, d.get("best_cost"), d.get("episodes"), d.get("unstable_episodes"),
                           d.get("wall_time_s")])

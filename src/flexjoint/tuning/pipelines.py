@@ -80,6 +80,9 @@ class ProtocolResult:
         Ctrl-C stopped it; rerun with the same ``study_dir`` to resume.
     settings : dict
         Tuner, seed, budget, disturbance and the other arguments used.
+    skipped : dict of str to str
+        Studies a safe tuner refused to run (no certified-stable gains in the box), with
+        the reason; they have no entry in ``studies`` or ``specs``.
     """
 
     studies: dict[str, StudyResult]
@@ -87,6 +90,7 @@ class ProtocolResult:
     wall_time_s: float
     interrupted: bool = False
     settings: dict[str, Any] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
 
     @property
     def sim_time_s(self) -> float:
@@ -126,6 +130,7 @@ class ProtocolResult:
             "tuner_time_s": self.tuner_time_s,
             "interrupted": self.interrupted,
             "settings": self.settings,
+            "skipped": dict(self.skipped),
         }
 
     def summary(self) -> str:
@@ -146,12 +151,21 @@ def _run_job(job: Mapping[str, Any]) -> StudyResult:
                      position=job.get("position"), **job["kwargs"])
 
 
-def _run_jobs(jobs: Sequence[dict[str, Any]], parallel: bool) -> tuple[dict[str, StudyResult], bool]:
+def _run_jobs(
+    jobs: Sequence[dict[str, Any]], parallel: bool, skipped: dict[str, str]
+) -> tuple[dict[str, StudyResult], bool]:
+    """Run studies; a study a safe tuner refuses (no certified gains) goes to ``skipped``."""
+    from .safe import NoCertifiedGainsError
+
     results: dict[str, StudyResult] = {}
     interrupted = False
     if not parallel or len(jobs) == 1:
         for job in jobs:
-            res = _run_job({**job, "position": None})
+            try:
+                res = _run_job({**job, "position": None})
+            except NoCertifiedGainsError as exc:
+                skipped[job["name"]] = str(exc)
+                continue
             results[job["name"]] = res
             if res.interrupted:
                 return results, True
@@ -173,6 +187,9 @@ def _run_jobs(jobs: Sequence[dict[str, Any]], parallel: bool) -> tuple[dict[str,
                     res = f.result()
                 except BrokenProcessPool:
                     interrupted = True
+                    continue
+                except NoCertifiedGainsError as exc:
+                    skipped[futs[f]] = str(exc)
                     continue
                 results[futs[f]] = res
                 interrupted = interrupted or res.interrupted
@@ -251,13 +268,16 @@ def tune_paper_protocol(
 
     phase_a = [job("stage1", default_space("pd-pd"), budget),
                job("single-pd", default_space("single-pd"), budget)]
-    studies, interrupted = _run_jobs(phase_a, parallel)
+    skipped: dict[str, str] = {}
+    studies, interrupted = _run_jobs(phase_a, parallel, skipped)
     specs: dict[str, ControllerSpec] = {}
     for name in ("stage1", "single-pd"):
         res = studies.get(name)
         if res is not None and res.best_spec is not None and not res.interrupted:
             specs[res.controller] = res.best_spec
     if not interrupted:
+        if "stage1" not in studies:
+            raise StudyError(f"stage 1 could not run: {skipped.get('stage1', 'unknown reason')}")
         stage1 = studies["stage1"]
         gains = stage1.best_spec
         if gains is None:
@@ -265,7 +285,7 @@ def tune_paper_protocol(
         n2 = stage2_budget or budget
         phase_b = [job(name, flr_space(STUDY_CONTROLLERS[name], gains), n2)
                    for name in ("stage2", "fuzzy-pd", "pd-fuzzy")]
-        more, interrupted = _run_jobs(phase_b, parallel)
+        more, interrupted = _run_jobs(phase_b, parallel, skipped)
         studies.update(more)
         for name in ("stage2", "fuzzy-pd", "pd-fuzzy"):
             res = more.get(name)
@@ -277,5 +297,5 @@ def tune_paper_protocol(
     specs = dict(sorted(specs.items(), key=lambda kv: order_c[kv[0]]))
     return ProtocolResult(
         studies=studies, specs=specs, wall_time_s=time.perf_counter() - t0,
-        interrupted=interrupted, settings=settings,
+        interrupted=interrupted, settings=settings, skipped=skipped,
     )

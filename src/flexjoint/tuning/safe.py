@@ -36,14 +36,20 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ConfigError
+from ..errors import ConfigError, StudyError
+from .space import SearchSpace
+from .tuners import Tuner, register_tuner
 
-__all__ = ["SafeBayesTuner"]
+__all__ = ["NoCertifiedGainsError", "SafeBOTuner", "SafeBayesTuner"]
+
+
+class NoCertifiedGainsError(StudyError):
+    """No gain set of the search box is certified stable: a safe tuner runs nothing."""
 
 #: Feasibility oracle: rows of parameters (in parameter units) -> bool per row.
 Constraint = Callable[[NDArray[np.float64]], NDArray[np.bool_]]
@@ -140,9 +146,10 @@ class SafeBayesTuner:
             pool = sobol.random(1024)
             self._init_pool = pool[self._feasible(pool)]
             if self._init_pool.shape[0] == 0:
-                raise ConfigError(
-                    "safe-bo: no point of the search box passes the stability check; "
-                    "widen the box or lower the margin"
+                raise NoCertifiedGainsError(
+                    "safe-bo: no gain set of the search box passes the stability check (1024 Sobol "
+                    "points tried), so no episode was run; widen the box, lower the margin, or use "
+                    "--tuner paper to search it without the check"
                 )
         return self._init_pool
 
@@ -227,3 +234,79 @@ class SafeBayesTuner:
         self._u.append(np.clip((x - self.lo) / (self.hi - self.lo), 0.0, 1.0))
         c = float(cost)
         self._y.append(c if math.isfinite(c) else math.inf)
+
+
+# --------------------------------------------------------------------------- registry adapter
+
+
+@register_tuner
+class SafeBOTuner(Tuner):
+    """flexjoint's default tuner ``safe-bo`` (see the module docstring).
+
+    Options
+    -------
+    margin : float
+        Stability margin: only gains with spectral radius ``ρ < 1 - margin`` of the
+        simulator's one-period map (linearized at the set point) are ever run.
+        Default 0.05.
+    n_init : int or None
+        Initial Sobol design size (default ``max(2 d, 6)``).
+    n_candidates : int
+        Acquisition candidates per suggestion (default 1200).
+
+    The stability check uses the plant, set point and time grid the study binds with
+    :meth:`bind` (the study's own); unbound, the paper's plant, a 1 rad set point and
+    the default grid.
+    """
+
+    name = "safe-bo"
+    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200}
+
+    def __init__(self, space: SearchSpace, seed: int, budget: int, **options: Any) -> None:
+        super().__init__(space, seed, budget, **options)
+        margin = float(self.options["margin"])
+        if not (math.isfinite(margin) and 0.0 <= margin < 1.0):
+            raise ConfigError(f"safe-bo margin must lie in [0, 1), got {self.options['margin']!r}")
+        n_init = self.options["n_init"]
+        if n_init is not None and (isinstance(n_init, bool) or not isinstance(n_init, int) or n_init < 1):
+            raise ConfigError(f"safe-bo n_init must be a positive integer or null, got {n_init!r}")
+        n_cand = self.options["n_candidates"]
+        if isinstance(n_cand, bool) or not isinstance(n_cand, int) or n_cand < 8:
+            raise ConfigError(f"safe-bo n_candidates must be an integer >= 8, got {n_cand!r}")
+        from ..controllers import GAIN_FIELDS
+
+        self._margin = margin
+        self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
+        self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
+        self._context: dict[str, Any] = {}
+        self._engine = SafeBayesTuner(
+            space.names, space.lower, space.upper, self.seed, constraint=self._certified,
+            budget=budget, n_init=n_init, n_candidates=n_cand,
+        )
+
+    def bind(self, *, plant: Any = None, config: Any = None, set_point: float = 1.0) -> None:
+        """Certify against this plant (PlantParams), SimConfig and set point (rad)."""
+        ctx: dict[str, Any] = {"plant": plant, "set_point": float(set_point)}
+        if config is not None:
+            ctx.update(method=config.integrator, control_period=config.control_period, dt=config.dt,
+                       e_domain=config.e_domain, de_domain=config.de_domain)
+        self._context = ctx
+
+    def _certified(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        from ..analysis import is_stable_batch
+
+        gains = np.repeat(self._base[None, :], x.shape[0], axis=0)
+        gains[:, self._free] = x
+        return np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
+
+    @property
+    def rejected(self) -> int:
+        """Candidates the stability check rejected so far (never run)."""
+        return self._engine.rejected
+
+    def ask(self) -> dict[str, float]:
+        """The next certified suggestion."""
+        return self._engine.ask()
+
+    def _tell(self, params: dict[str, float], cost: float) -> None:
+        self._engine.tell(params, cost)

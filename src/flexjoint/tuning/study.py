@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from numpy.typing import NDArray
 
 from ..controllers import ControllerSpec
@@ -841,16 +842,24 @@ class Study:
             return self.result()
         tuner = make_tuner(self.tuner_name, self.space, tuner_seed(self.seed), self.budget,
                            self.tuner_options)
+        bind = getattr(tuner, "bind", None)
+        if callable(bind):  # tuners that certify stability check the study's own plant
+            ref = self.objective.reference
+            bind(plant=self.objective.plant, config=self.objective.config,
+                 set_point=ref.amplitude if ref.kind == "step" else 1.0)
         interrupted = False
         bar = None
         try:
             try:
                 t = self._trials
-                tuner.restore(list(zip(t.params, t.objective, strict=True)), t.last_state)
-                bar = self._progress(progress, desc, position)
-                best = min((c for c in t.cost if math.isfinite(c)), default=math.inf)
-                while self.n_done < self.budget:
-                    best = self._step(tuner, batch, best, bar)
+                # Tuners do small dense linear algebra: more BLAS threads only add overhead
+                # (and slow down badly on a loaded machine). The kernel's threads are Numba's.
+                with threadpool_limits(1):
+                    tuner.restore(list(zip(t.params, t.objective, strict=True)), t.last_state)
+                    bar = self._progress(progress, desc, position)
+                    best = min((c for c in t.cost if math.isfinite(c)), default=math.inf)
+                    while self.n_done < self.budget:
+                        best = self._step(tuner, batch, best, bar)
             except KeyboardInterrupt:
                 interrupted = True
         finally:

@@ -89,7 +89,7 @@ __all__ = [
 ]
 
 #: The ``--tuner`` default.
-DEFAULT_TUNER = "paper"
+DEFAULT_TUNER = "safe-bo"
 
 
 def _params_equal(a: Mapping[str, float], b: Mapping[str, float]) -> bool:
@@ -568,3 +568,7 @@ class DETuner(Tuner):
     def __del__(self) -> None:  # pragma: no cover - best effort
         with contextlib.suppress(Exception):
             self.close()
+
+
+# flexjoint's default tuner lives in its own module; importing it registers ``safe-bo``.
+from . import safe as _safe  # noqa: E402, F401
