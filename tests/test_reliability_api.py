@@ -16,7 +16,6 @@ See ``docs/reliability.md`` for the list of promises.
 from __future__ import annotations
 
 import ast
-import contextlib
 import itertools
 import json
 import math
@@ -194,38 +193,21 @@ API_BAD: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     ("load-study-missing", lambda t: _tuning().load_study(t / "none.db"), StudyError, "not found"),
     ("load-study-not-sqlite", lambda t: _tuning().load_study(_gains_file(t, PDPD_TOML)), StudyError,
      "not a flexjoint study"),
-]
-
-#: Cases that expose bugs or missing validation in src (each documented in the reason).
-API_BAD_XFAIL: list[tuple[str, Callable[[Path], Any], type[Exception], str, str]] = [
+    # found by this corpus and fixed since: overflowing integers, tables for pairs, non-numeric x0,
+    # seeds beyond 64 bits, NUL in a path, time grids with astronomically many steps
     ("file-huge-integer",
      lambda t: load_gains(_gains_file(t, PDPD_TOML.replace("1.0", "1" + "0" * 400, 1)), "pd-pd"),
-     ConfigError, "kp1",
-     "_validate.as_real: float(10**400) raises OverflowError (not caught), so load_gains of a gains file "
-     "with an integer literal beyond the float range raises a bare OverflowError instead of ConfigError"),
-    ("plant-huge-integer", lambda t: PlantParams(k=10**400), ParameterError, "plant k",
-     "_validate.as_real: PlantParams(k=10**400) raises a bare OverflowError instead of ParameterError"),
+     ConfigError, "kp1"),
+    ("plant-huge-integer", lambda t: PlantParams(k=10**400), ParameterError, "plant k"),
     ("file-flr-table-pair",
      lambda t: load_gains(_gains_file(t, PDPD_TOML + "[flr1]\nkd = [1.0, 2.0]\nkp = {l = 1.0, u = 2.0}\n"),
                           "fuzzy-pd"),
-     ConfigError, "pair",
-     "controllers.FLRBounds.__post_init__: a 2-key table (kp = {l = 1, u = 2}) passes the len()==2 check "
-     "and pair[0] raises a bare KeyError(0) instead of ConfigError 'FLR bound kp must be a pair [l, u]'"),
-    ("x0-strings", lambda t: simulate(PD, x0=["a", "b", "c", "d"]), ParameterError, "x0",
-     "simulate.simulate_batch: np.asarray(x0, dtype=float64) on non-numeric x0 raises a bare numpy "
-     "ValueError ('could not convert string to float') instead of ParameterError"),
-    ("seed-beyond-uint64", lambda t: simulate(PD, seed=2**70), ParameterError, "[0, 2**63 - 1]",
-     "simulate._check_seeds: a Python int >= 2**64 becomes an object array and the message is "
-     "'seeds must be integers, got object' (misleading: it is an integer, out of range)"),
-    ("gains-path-nul", lambda t: load_gains("gains\x00.toml", "pd-pd"), ConfigError, "gains file",
-     "controllers.load_gains: a path with an embedded NUL makes Path.is_dir() raise a bare "
-     "ValueError('embedded null byte') instead of ConfigError"),
-    ("grid-too-many-steps", lambda t: simulate(PD, config=SimConfig(dt=1e-300)), ParameterError, "dt",
-     "simulate.SimConfig/simulate_batch: dt = 1e-300 (or duration = 1e300) passes validation and the "
-     "recording arrays of 1e301 steps make numpy raise a bare ValueError('Maximum allowed dimension "
-     "exceeded'); expected ParameterError bounding the number of steps"),
+     ConfigError, "pair"),
+    ("x0-strings", lambda t: simulate(PD, x0=["a", "b", "c", "d"]), ParameterError, "x0"),
+    ("seed-beyond-uint64", lambda t: simulate(PD, seed=2**70), ParameterError, "[0, 2**63 - 1]"),
+    ("gains-path-nul", lambda t: load_gains("gains\x00.toml", "pd-pd"), ConfigError, "gains file"),
+    ("grid-too-many-steps", lambda t: simulate(PD, config=SimConfig(dt=1e-300)), ParameterError, "dt"),
 ]
-
 
 def _ids(cases: list[tuple[Any, ...]]) -> list[str]:
     return [c[0] for c in cases]
@@ -241,18 +223,6 @@ def test_api_bad_input_raises_documented_error(
     msg = str(info.value)
     assert needle in msg, msg
     assert "\n" not in msg.strip()
-
-
-@pytest.mark.parametrize(
-    ("case", "call", "exc", "needle"),
-    [pytest.param(*c[:4], marks=pytest.mark.xfail(strict=True, reason=c[4]), id=c[0]) for c in API_BAD_XFAIL],
-)
-def test_api_bad_input_known_bugs(
-    case: str, call: Callable[[Path], Any], exc: type[Exception], needle: str, tmp_path: Path
-) -> None:
-    with pytest.raises(exc) as info:
-        call(tmp_path)
-    assert needle in str(info.value)
 
 
 def test_error_hierarchy_is_documented() -> None:
@@ -359,25 +329,22 @@ def test_analysis_zero_and_large_gains(name: str, value: float) -> None:
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.xfail(strict=True, reason=(
-    "analysis/linear.py transfer_function: with gains 1e200 the denominator coefficients overflow to inf "
-    "and np.roots raises a bare numpy.linalg.LinAlgError('Array must not contain infs or NaNs') "
-    "(from analyze(), so 'flexjoint analyze --gains FILE' prints a traceback); expected a report with "
-    "null poles or a ParameterError"))
-def test_analysis_huge_gains_give_result_or_documented_error() -> None:
-    with contextlib.suppress(FlexjointError):
-        analyze(ControllerSpec("pd-pd", 1e200, 1e200, 1e200, 1e200))
-
-
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.xfail(strict=True, reason=(
-    "analysis/linear.py paper_jacobian(fuzzy_worst=True): FLR bounds of 1e200 make the lambdified "
-    "math-module expression raise a bare OverflowError(34, 'Numerical result out of range') from "
-    "analyze(); expected a report (inf/None entries) or a ParameterError"))
-def test_analysis_huge_flr_bounds_give_result_or_documented_error() -> None:
-    big = FLRBounds(kp=(1e200, -1e200), kd=(1e200, -1e200))
-    with contextlib.suppress(FlexjointError):
-        analyze(ControllerSpec("pd-pd", 1.0, 1.0, 1.0, 1.0, flr1=big, flr2=big))
+@pytest.mark.parametrize(
+    "spec",
+    [ControllerSpec("pd-pd", 1e200, 1e200, 1e200, 1e200),
+     ControllerSpec("pd-pd", 1.0, 1.0, 1.0, 1.0, flr1=FLRBounds(kp=(1e200, -1e200), kd=(1e200, -1e200)),
+                    flr2=FLRBounds(kp=(1e200, -1e200), kd=(1e200, -1e200))),
+     ControllerSpec("single-pd", kp=1e300, kd=1e300)],
+    ids=["gains-1e200", "flr-bounds-1e200", "single-pd-1e300"],
+)
+def test_analysis_of_absurd_gains_gives_result_or_parameter_error(spec: ControllerSpec) -> None:
+    """Far outside any physical range the analysis may overflow: a report or a ParameterError, never a crash."""
+    try:
+        report = analyze(spec)
+    except ParameterError as exc:
+        assert "\n" not in str(exc)
+        return
+    json.loads(strict_json(analyze_to_json(report)))
 
 
 # ============================================================ property-based tests
@@ -601,11 +568,8 @@ def test_damaged_study_pages_give_study_errors(small_study: bytes, tmp_path: Pat
         assert exc is None or isinstance(exc, StudyError), (n, repr(exc))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "tuning/study.py Study._open/_connect: no PRAGMA quick_check/integrity_check on open, so a study file "
-    "whose damage lies in a page the loader does not read (e.g. an overflow page of an old tuner_state) is "
-    "accepted and resumed; expected StudyError for every file SQLite itself reports as corrupt"))
 def test_every_corrupt_study_is_refused(small_study: bytes, tmp_path: Path) -> None:
+    """Damage anywhere, even in a page the loader would not read, is refused (SQLite's quick_check)."""
     page = _page_size(small_study)
     accepted = []
     for n in range(1, len(small_study) // page):

@@ -237,72 +237,35 @@ CASES: list[tuple[str, list[str], str]] = [
      "schema 99"),
     ("tune-study-corrupt-page", ["tune", "--controller", "pd-pd", "--study", "{d}/corrupt.db", *PAPER, "--budget", "4"],
      "malformed"),
+    # found by this corpus and fixed since
+    ("sim-gains-huge-int", ["simulate", "--controller", "pd-pd", "--gains", "{d}/huge_int.toml"], "kp1"),
+    ("sim-gains-flr-table", ["simulate", "--controller", "fuzzy-fuzzy", "--gains", "{d}/flr_table.toml"], "pair"),
+    ("sim-dt-tiny", ["simulate", "--dt", "1e-300"], "dt"),
+    ("sim-duration-huge", ["simulate", "--duration", "1e300"], "duration"),
+    ("sim-seed-huge", ["simulate", "--seed", "1" + "0" * 30], "[0, 2**63 - 1]"),
+    ("sim-bad-seed-no-output-dir", ["simulate", "--seed", "-4", "--output", "{d}/new_run"], "seed"),
+    ("tune-export-dir-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--budget", "1",
+                                 "--no-progress", "--export", "{d}/nodir/e.csv"], "--export"),
+    ("tune-gains-out-dir-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/good.db", *PAPER, "--budget", "3",
+                                    "--space", "{d}/good_space.toml", "--no-progress",
+                                    "--gains-out", "{d}/nodir/g.toml"], "--gains-out"),
+    ("tune-space-table-pair", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                               "--space", "{d}/space_table.toml"], "pair"),
+    ("tune-space-huge-int", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                             "--space", "{d}/space_huge_int.toml"], "kp1"),
+    ("tune-study-params-not-a-table", ["tune", "--controller", "pd-pd", "--study", "{d}/listparams.db", *PAPER,
+                                       "--budget", "4"], "damaged trials"),
+    ("tune-study-bad-tuner-state", ["tune", "--controller", "pd-pd", "--study", "{d}/badstate.db", *PAPER,
+                                    "--budget", "5", "--no-progress"], "is damaged"),
+    ("tune-study-definition-deleted", ["tune", "--controller", "pd-pd", "--study", "{d}/nodefinition.db", *PAPER,
+                                       "--budget", "4"], "study"),
+    ("tune-study-other-sqlite", ["tune", "--controller", "pd-pd", "--study", "{d}/other.sqlite"],
+     "not a flexjoint study"),
+    ("ana-gains-huge", ["analyze", "--gains", "{d}/huge_gain.toml"], "gain"),
     # ---- top level
     ("top-unknown-command", ["optimize"], "invalid choice: 'optimize'"),
     ("top-no-command", [], "required"),
 ]
-
-#: Cases that expose bugs in src: (id, argv, substring, precise reason).
-CASES_XFAIL: list[tuple[str, list[str], str, str]] = [
-    ("sim-gains-huge-int", ["simulate", "--controller", "pd-pd", "--gains", "{d}/huge_int.toml"], "kp1",
-     "_validate.as_real: float() of the TOML integer 10**400 raises OverflowError, uncaught by load_gains "
-     "and main(): traceback instead of exit 2"),
-    ("sim-gains-flr-table", ["simulate", "--controller", "fuzzy-fuzzy", "--gains", "{d}/flr_table.toml"], "pair",
-     "controllers.FLRBounds.__post_init__: 'kp = {l = 1.0, u = -1.0}' passes len()==2 and pair[0] raises "
-     "KeyError(0): traceback instead of exit 2"),
-    ("sim-dt-tiny", ["simulate", "--dt", "1e-300"], "dt",
-     "simulate.simulate_batch: --dt 1e-300 passes SimConfig validation; allocating 1e301 steps raises a bare "
-     "numpy ValueError('Maximum allowed dimension exceeded'): traceback instead of exit 2"),
-    ("sim-duration-huge", ["simulate", "--duration", "1e300"], "duration",
-     "simulate.simulate_batch: --duration 1e300 passes SimConfig validation; allocating 2e301 control steps "
-     "raises a bare numpy ValueError('Maximum allowed dimension exceeded'): traceback instead of exit 2"),
-    ("sim-seed-huge", ["simulate", "--seed", "1" + "0" * 30], "[0, 2**63 - 1]",
-     "simulate._check_seeds: --seed 10**30 is reported as 'seeds must be integers, got object' (misleading; "
-     "expected the range message 'seeds must lie in [0, 2**63 - 1]')"),
-    ("sim-bad-seed-no-output-dir", ["simulate", "--seed", "-4", "--output", "{d}/new_run"], "seed",
-     "cli._run_simulate: prepare_output_dir(--output) runs before the seed (and --x0) are validated inside "
-     "simulate(), so a rejected run leaves an empty new_run/ directory behind"),
-    ("tune-export-dir-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--budget", "1",
-                                 "--no-progress", "--export", "{d}/nodir/e.csv"], "--export",
-     "tuning/cli.py run_tune: --export in a missing directory is not checked up front; after the whole study "
-     "has run, StudyResult.to_csv raises a bare FileNotFoundError (traceback, exit 1) and new.db is left"),
-    ("tune-gains-out-dir-missing", ["tune", "--controller", "pd-pd", "--study", "{d}/good.db", *PAPER, "--budget", "3",
-                                    "--space", "{d}/good_space.toml", "--no-progress",
-                                    "--gains-out", "{d}/nodir/g.toml"], "--gains-out",
-     "tuning/cli.py run_tune: --gains-out in a missing directory is not checked up front; Path.write_text "
-     "raises a bare FileNotFoundError after the study (traceback, exit 1)"),
-    ("tune-space-table-pair", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
-                               "--space", "{d}/space_table.toml"], "pair",
-     "tuning/space.py SearchSpace.with_bounds: 'kp1 = {lo = 0.0, hi = 1.0}' passes the length check and "
-     "pair[0] raises a bare KeyError(0) (traceback) instead of ConfigError 'must be a pair [lower, upper]'"),
-    ("tune-space-huge-int", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
-                             "--space", "{d}/space_huge_int.toml"], "kp1",
-     "_validate.as_real via tuning/space.py: an integer bound 10**400 raises a bare OverflowError (traceback)"),
-    ("tune-study-params-not-a-table", ["tune", "--controller", "pd-pd", "--study", "{d}/listparams.db", *PAPER,
-                                       "--budget", "4"], "damaged trials",
-     "tuning/study.py _read_trials: a trial whose params JSON is a list ([1, 2]) raises a bare "
-     "AttributeError ('list' object has no attribute 'items'), which the except clause does not catch"),
-    ("tune-study-bad-tuner-state", ["tune", "--controller", "pd-pd", "--study", "{d}/badstate.db", *PAPER,
-                                    "--budget", "5", "--no-progress"], "tuner state",
-     "tuning/tuners.py PaperTuner.restore: a stored tuner_state without 'random_state' (a damaged or "
-     "edited study) raises a bare KeyError('random_state') from Study.run (traceback, exit 1); expected "
-     "a StudyError, or a replay of the history ignoring the bad snapshot"),
-    ("tune-study-definition-deleted", ["tune", "--controller", "pd-pd", "--study", "{d}/nodefinition.db", *PAPER,
-                                       "--budget", "4"], "study",
-     "tuning/study.py Study._open: a file whose study row was deleted but which still holds trials is taken "
-     "as a new study: a fresh definition is written next to the old trials and they are adopted (exit 0, "
-     "file modified); expected StudyError 'holds trials but no study definition'"),
-    ("tune-study-other-sqlite", ["tune", "--controller", "pd-pd", "--study", "{d}/other.sqlite"],
-     "not a flexjoint study",
-     "tuning/study.py _connect: 'PRAGMA journal_mode=WAL' runs before _read_definition checks the tables, so "
-     "a foreign SQLite database given as --study is switched to WAL (header bytes 18-19 and the change "
-     "counter rewritten) although the command then fails with 'not a flexjoint study'; expected the file "
-     "byte-identical"),
-    ("ana-gains-huge", ["analyze", "--gains", "{d}/huge_gain.toml"], "gain",
-     "analysis/linear.py transfer_function: gains of 1e200 overflow the denominator and np.roots raises a bare "
-     "numpy.linalg.LinAlgError: traceback instead of a result or exit 2"),
-]
-
 
 def _snapshot(root: Path) -> dict[str, bytes | None]:
     """Every path under ``root`` with its bytes (``None`` for directories)."""
@@ -396,19 +359,10 @@ def check_bad(argv: list[str], needle: str, root: Path, capsys: pytest.CaptureFi
     return err
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
 @pytest.mark.parametrize(("case", "argv", "needle"), CASES, ids=[c[0] for c in CASES])
 def test_bad_input(case: str, argv: list[str], needle: str, scratch: Path,
                    capsys: pytest.CaptureFixture[str]) -> None:
-    check_bad(_fill(argv, scratch), needle, scratch, capsys)
-
-
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.parametrize(
-    ("case", "argv", "needle"),
-    [pytest.param(*c[:3], marks=pytest.mark.xfail(strict=True, reason=c[3]), id=c[0]) for c in CASES_XFAIL],
-)
-def test_bad_input_known_bugs(case: str, argv: list[str], needle: str, scratch: Path,
-                              capsys: pytest.CaptureFixture[str]) -> None:
     check_bad(_fill(argv, scratch), needle, scratch, capsys)
 
 
@@ -494,10 +448,6 @@ def test_analyze_writes_nothing(scratch: Path, capsys: pytest.CaptureFixture[str
     assert _snapshot(scratch) == before
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "cli._run_simulate / simulate.Trajectory.to_csv: an existing symlink DIR/trajectory.csv -> a file outside "
-    "DIR is followed and the outside file is overwritten (Path.open('w') follows symlinks); expected the "
-    "link to be replaced or the run refused, never a write outside --output"))
 def test_simulate_does_not_follow_symlinks_out_of_the_output(scratch: Path,
                                                              capsys: pytest.CaptureFixture[str]) -> None:
     out = scratch / "adir"

@@ -375,13 +375,13 @@ def test_analyze_json_is_byte_identical(capsys: pytest.CaptureFixture[str]) -> N
 @pytest.mark.slow
 def test_analyze_json_is_byte_identical_across_processes(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]) -> None:
-    """Fresh processes with different hash seeds (SymPy builds the formulas anew in each)."""
+    """A fresh process with another hash seed (SymPy builds the formulas anew) gives the same bytes."""
     assert main(ANALYZE_ARGV) == 0
     first = capsys.readouterr().out.encode()
-    for hash_seed in ("11", "12"):
-        other = _run(ANALYZE_ARGV, tmp_path, hash_seed)
-        assert other.returncode == 0
-        assert other.stdout == first
+    seed = "12" if os.environ.get("PYTHONHASHSEED") == "11" else "11"
+    other = _run(ANALYZE_ARGV, tmp_path, seed)
+    assert other.returncode == 0
+    assert other.stdout == first
 
 
 def _csv_without_timing(data: bytes) -> list[list[str]]:

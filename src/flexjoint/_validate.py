@@ -23,7 +23,10 @@ def as_real(name: str, value: Any) -> float:
             raise ParameterError(
                 f"{name} must be a number, got {type(value).__name__} {value!r}"
             ) from None
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:
+        raise ParameterError(f"{name} must be finite, got an integer too large for a float") from None
     if not math.isfinite(out):
         raise ParameterError(f"{name} must be finite, got {out!r}")
     return out

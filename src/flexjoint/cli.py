@@ -20,6 +20,9 @@ from .errors import ConfigError, FlexjointError
 
 __all__ = ["main", "prepare_output_dir", "strict_json"]
 
+#: Files ``flexjoint simulate --output DIR`` writes.
+SIMULATE_FILES = ("trajectory.csv", "states.csv", "run.json", "gains.toml", "trajectory.png", "trajectory.svg")
+
 
 class _Parser(argparse.ArgumentParser):
     """ArgumentParser whose usage errors are one line and exit status 2."""
@@ -45,18 +48,27 @@ def strict_json(obj: Any) -> str:
     return json.dumps(clean(obj), allow_nan=False, sort_keys=False)
 
 
-def prepare_output_dir(path: str | Path) -> Path:
-    """Create ``path`` as a directory (parents included) or raise :class:`ConfigError`."""
+def prepare_output_dir(path: str | Path, files: Sequence[str] = ()) -> Path:
+    """Create ``path`` as a directory (parents included) or raise :class:`ConfigError`.
+
+    Symbolic links among ``files`` (names about to be written in the directory) are
+    removed first, so writing them never reaches outside the directory.
+    """
     out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"output path {str(out)!r} exists and is not a directory; choose a directory")
     try:
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"output path {str(out)!r} exists and is not a directory; choose a directory")
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".flexjoint-write-test"
         probe.write_bytes(b"")
         probe.unlink()
-    except OSError as exc:
-        raise ConfigError(f"cannot write to output directory {str(out)!r}: {exc.strerror}") from None
+        for name in files:
+            target = out / name
+            if target.is_symlink():
+                target.unlink()
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(f"cannot write to output directory {str(out)!r}: {reason}") from None
     return out
 
 
@@ -99,9 +111,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
     dist = Disturbance(**kwargs)
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
-    out = prepare_output_dir(args.output) if args.output else None
     traj = simulate(spec, reference=args.reference, disturbance=dist, seed=args.seed,
                     x0=args.x0, config=cfg)
+    out = prepare_output_dir(args.output, SIMULATE_FILES) if args.output else None
     m = traj.metrics.to_dict()
     result = {
         "cost": m["cost"],

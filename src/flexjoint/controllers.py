@@ -98,7 +98,7 @@ class FLRBounds:
     def __post_init__(self) -> None:
         for name in ("kp", "kd"):
             pair = getattr(self, name)
-            if isinstance(pair, (str, bytes)) or not hasattr(pair, "__len__") or len(pair) != 2:
+            if not isinstance(pair, (list, tuple)) or len(pair) != 2:
                 raise ConfigError(f"FLR bound {name} must be a pair [l, u], got {pair!r}")
             object.__setattr__(
                 self, name, (as_real(f"FLR bound {name}[0]", pair[0]),
@@ -275,14 +275,19 @@ def load_gains(source: str | Path, name: str) -> ControllerSpec:
     if str(source) == "paper":
         return paper_preset(name)
     path = Path(source)
-    if path.is_dir():
+    try:
+        is_dir = path.is_dir()
+    except (OSError, ValueError) as exc:  # e.g. an embedded NUL byte
+        raise ConfigError(f"invalid gains file path {str(path)!r}: {exc}") from None
+    if is_dir:
         raise ConfigError(f"gains file {str(path)!r} is a directory; give a .toml file")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"gains file {str(path)!r} not found; give 'paper' or a .toml path") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read gains file {str(path)!r}: {exc.strerror}") from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(f"cannot read gains file {str(path)!r}: {reason}") from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:

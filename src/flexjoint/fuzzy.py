@@ -82,7 +82,7 @@ def _fire(x: float, lo: float, hi: float) -> tuple[int, float]:  # pragma: no co
     elif x > hi:
         x = hi
     s = (x - lo) / (hi - lo) * 4.0
-    i = int(math.floor(s))
+    i = int(math.floor(s))  # noqa: RUF046 - an explicit int for Numba typing
     if i > 3:
         i = 3
     elif i < 0:

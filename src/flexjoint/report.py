@@ -124,7 +124,7 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add(_img(fig["convergence"]["stage2"], "convergence stage 2") + "\n")
     srows = []
     for tuner, s in r["studies"].items():
-        for stage, why in s.get("skipped", {}).items():
+        for stage in s.get("skipped", {}):
             srows.append([tuner, stage + " (not run)", None, 0, 0, None])
         for stage, d in s["stages"].items():
             srows.append([tuner, stage, d.get("best_cost"), d.get("episodes"), d.get("unstable_episodes"),

@@ -52,6 +52,8 @@ __all__ = [
 
 #: Largest accepted seed (seeds are stored as signed 64-bit integers).
 MAX_SEED = 2**63 - 1
+#: Largest number of integration steps of one episode (guards against absurd grids).
+MAX_STEPS = 10**7
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,11 @@ class SimConfig:
             raise ParameterError(
                 f"duration {duration} s is not a whole number of control periods {tc} s"
             )
+        if n * spc > MAX_STEPS:
+            raise ParameterError(
+                f"duration / dt = {n * spc:.3g} integration steps exceeds the limit {MAX_STEPS:.0e}; "
+                "use a larger dt or a shorter duration"
+            )
         for name in ("e_domain", "de_domain"):
             lo, hi = (as_real(name, v) for v in getattr(self, name))
             if not lo < hi:
@@ -127,7 +134,22 @@ class SimConfig:
         return asdict(self)
 
 
+def _as_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ParameterError(f"{name} must be numbers, got {value!r}") from None
+
+
 def _check_seeds(seeds: ArrayLike) -> NDArray[np.int64]:
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        seeds = [int(seeds)]
+    if isinstance(seeds, (list, tuple)) and all(
+        isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in seeds
+    ):
+        bad = [int(v) for v in seeds if not 0 <= int(v) <= MAX_SEED]
+        if bad:
+            raise ParameterError(f"seeds must lie in [0, 2**63 - 1], got {bad[0]}")
     arr = np.asarray(seeds)
     if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
         if np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
@@ -146,7 +168,7 @@ def _plants_array(plant: PlantParams | Sequence[PlantParams] | ArrayLike | None)
         return plant.to_array()[None, :]
     if isinstance(plant, Sequence) and plant and isinstance(plant[0], PlantParams):
         return np.stack([p.to_array() for p in plant])  # type: ignore[union-attr]
-    arr = np.atleast_2d(np.asarray(plant, dtype=np.float64))
+    arr = np.atleast_2d(_as_float_array("plant", plant))  # type: ignore[arg-type]
     if arr.ndim != 2 or arr.shape[1] != len(PLANT_FIELDS):
         raise ParameterError(f"plant array must have shape (B, {len(PLANT_FIELDS)})")
     for i, name in enumerate(PLANT_FIELDS):
@@ -417,7 +439,7 @@ def simulate_batch(
         controller_mode(controller)
         if gains is None:
             raise ConfigError(f"controller {controller!r} given by name needs a gains array")
-        g = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+        g = np.atleast_2d(_as_float_array("gains", gains))
         names = [controller]
     else:
         specs = list(controller)
@@ -430,7 +452,7 @@ def simulate_batch(
     if not np.all(np.isfinite(g)):
         raise ParameterError("gains must be finite")
     plants = _plants_array(plant)
-    x0a = np.zeros((1, 4)) if x0 is None else np.atleast_2d(np.asarray(x0, dtype=np.float64))
+    x0a = np.zeros((1, 4)) if x0 is None else np.atleast_2d(_as_float_array("x0", x0))
     if x0a.ndim != 2 or x0a.shape[1] != 4:
         raise ParameterError(f"x0 must have shape (4,) or (B, 4), got {x0a.shape}")
     if not np.all(np.isfinite(x0a)):

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import USES_FLR, ControllerSpec
-from ..errors import ConfigError
+from ..errors import ConfigError, ParameterError
 from ..plant import PlantParams
 from .linear import (
     CornerResult,
@@ -347,6 +347,25 @@ def analyze(
         For ``single-pd`` the transfer function is the single PD loop's and the
         paper-Jacobian fields are ``None``.
     """
+    try:
+        return _analyze(spec, plant, set_point, L, config=config, corners=corners)
+    except (OverflowError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        raise ParameterError(
+            f"the stability analysis overflows for these gains ({exc}); they are outside its "
+            "numerical range (use gains of a physically meaningful size)"
+        ) from None
+
+
+def _analyze(
+    spec: ControllerSpec,
+    plant: PlantParams | None,
+    set_point: float,
+    L: Sequence[float],
+    *,
+    config: Any,
+    corners: bool,
+) -> StabilityReport:
+    """Body of :func:`analyze`."""
     from ..simulate import SimConfig
 
     spec = _spec(spec)

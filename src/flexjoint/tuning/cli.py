@@ -99,8 +99,13 @@ def run_tune(args: argparse.Namespace) -> int:
     dist = Disturbance(**dkw)
     for name in ("export", "gains_out"):
         target = getattr(args, name)
-        if target is not None and Path(target).is_dir():
-            raise ConfigError(f"--{name.replace('_', '-')} {target!r} is a directory; give a file path")
+        if target is None:
+            continue
+        flag = f"--{name.replace('_', '-')}"
+        if Path(target).is_dir():
+            raise ConfigError(f"{flag} {target!r} is a directory; give a file path")
+        if not Path(target).parent.is_dir():
+            raise ConfigError(f"{flag} {target!r}: directory {str(Path(target).parent)!r} does not exist")
     with Study(
         args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
         disturbance=dist, reference=args.reference, repeats=args.repeats, noise=args.noise,

@@ -92,8 +92,8 @@ class SafeBayesTuner:
     def __init__(
         self,
         names: Sequence[str],
-        lows: Sequence[float],
-        highs: Sequence[float],
+        lows: Sequence[float] | NDArray[np.float64],
+        highs: Sequence[float] | NDArray[np.float64],
         seed: int,
         constraint: Constraint | None = None,
         budget: int = 150,
@@ -253,6 +253,10 @@ class SafeBOTuner(Tuner):
         Initial Sobol design size (default ``max(2 d, 6)``).
     n_candidates : int
         Acquisition candidates per suggestion (default 1200).
+    horizon : int
+        Episodes over which the local search narrows (default 150, the paper's budget).
+        It is an option, not the study budget, so extending a study's budget replays
+        the same history.
 
     The stability check uses the plant, set point and time grid the study binds with
     :meth:`bind` (the study's own); unbound, the paper's plant, a 1 rad set point and
@@ -260,7 +264,7 @@ class SafeBOTuner(Tuner):
     """
 
     name = "safe-bo"
-    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200}
+    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200, "horizon": 150}
 
     def __init__(self, space: SearchSpace, seed: int, budget: int, **options: Any) -> None:
         super().__init__(space, seed, budget, **options)
@@ -273,6 +277,9 @@ class SafeBOTuner(Tuner):
         n_cand = self.options["n_candidates"]
         if isinstance(n_cand, bool) or not isinstance(n_cand, int) or n_cand < 8:
             raise ConfigError(f"safe-bo n_candidates must be an integer >= 8, got {n_cand!r}")
+        horizon = self.options["horizon"]
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ConfigError(f"safe-bo horizon must be a positive integer, got {horizon!r}")
         from ..controllers import GAIN_FIELDS
 
         self._margin = margin
@@ -281,7 +288,7 @@ class SafeBOTuner(Tuner):
         self._context: dict[str, Any] = {}
         self._engine = SafeBayesTuner(
             space.names, space.lower, space.upper, self.seed, constraint=self._certified,
-            budget=budget, n_init=n_init, n_candidates=n_cand,
+            budget=horizon, n_init=n_init, n_candidates=n_cand,
         )
 
     def bind(self, *, plant: Any = None, config: Any = None, set_point: float = 1.0) -> None:

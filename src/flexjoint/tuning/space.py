@@ -160,7 +160,7 @@ class SearchSpace:
         bounds: dict[str, tuple[float, float]] = {}
         for n in _ordered(self.bounds):
             pair = self.bounds[n]
-            if isinstance(pair, (str, bytes)) or not hasattr(pair, "__len__") or len(pair) != 2:
+            if not isinstance(pair, (list, tuple, np.ndarray)) or len(pair) != 2:
                 raise ConfigError(f"bounds of {n} must be a pair [lower, upper], got {pair!r}")
             lo = as_real(f"lower bound of {n}", pair[0])
             hi = as_real(f"upper bound of {n}", pair[1])

@@ -55,8 +55,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
 
 from ..controllers import ControllerSpec
 from ..disturbances import Disturbance
@@ -441,6 +441,8 @@ def _connect(path: Path | None, readonly: bool = False) -> sqlite3.Connection:
             conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, isolation_level=None)
         else:
             conn = sqlite3.connect(str(path), isolation_level=None, timeout=10.0)
+        if path is not None and path.exists() and path.stat().st_size > 0:
+            _check_file(path)
         conn.execute("SELECT name FROM sqlite_master LIMIT 1").fetchall()
         if not readonly:
             conn.execute("PRAGMA journal_mode=WAL")
@@ -450,6 +452,30 @@ def _connect(path: Path | None, readonly: bool = False) -> sqlite3.Connection:
             f"{str(path)!r} is not a flexjoint study (SQLite: {exc}); choose another --study path"
         ) from None
     return conn
+
+
+def _check_file(path: Path) -> None:
+    """Refuse a foreign or damaged SQLite file before changing anything in it.
+
+    The check connection is ``immutable`` (no lock, no journal or ``-shm`` file), so a
+    refused file is left byte-identical.
+    """
+    check = sqlite3.connect(f"{path.resolve().as_uri()}?immutable=1", uri=True)
+    try:
+        tables = {r[0] for r in check.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if tables and not {"study", "trials"} <= tables:
+            raise StudyError(
+                f"{str(path)!r} is an SQLite file but not a flexjoint study; choose another --study path"
+            )
+        if tables:
+            row = check.execute("PRAGMA quick_check").fetchone()
+            if row is None or row[0] != "ok":
+                raise StudyError(
+                    f"{str(path)!r} is a damaged study (SQLite quick_check: {row[0] if row else '?'}); "
+                    "restore it or choose another --study path"
+                )
+    finally:
+        check.close()
 
 
 def _read_definition(conn: sqlite3.Connection, where: str) -> dict[str, Any] | None:
@@ -486,6 +512,16 @@ def _read_definition(conn: sqlite3.Connection, where: str) -> dict[str, Any] | N
     return d
 
 
+def _has_trials(conn: sqlite3.Connection) -> bool:
+    try:
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if "trials" not in tables:
+            return False
+        return conn.execute("SELECT 1 FROM trials LIMIT 1").fetchone() is not None
+    except sqlite3.DatabaseError:
+        return False
+
+
 @dataclass
 class _Trials:
     params: list[dict[str, float]] = field(default_factory=list)
@@ -512,7 +548,10 @@ def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
         for k, (idx, params, cost, objective, diverged, seed, wall, sim, tun) in enumerate(rows):
             if idx != k:
                 raise StudyError(f"{where} is missing episode {k}; the file was edited or damaged")
-            t.params.append({str(n): float(v) for n, v in json.loads(params).items()})
+            loaded = json.loads(params)
+            if not isinstance(loaded, dict):
+                raise StudyError(f"{where} has damaged trials (episode {k}: parameters are not a table)")
+            t.params.append({str(n): float(v) for n, v in loaded.items()})
             t.cost.append(math.inf if cost is None else float(cost))
             t.objective.append(float(objective))
             t.diverged.append(bool(diverged))
@@ -523,7 +562,7 @@ def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
         if rows:
             st = conn.execute("SELECT tuner_state FROM trials WHERE idx = ?", (len(rows) - 1,)).fetchone()
             t.last_state = None if st is None or st[0] is None else json.loads(st[0])
-    except (sqlite3.DatabaseError, json.JSONDecodeError, TypeError, ValueError) as exc:
+    except (sqlite3.DatabaseError, json.JSONDecodeError, TypeError, ValueError, AttributeError) as exc:
         raise StudyError(f"{where} has damaged trials ({exc})") from None
     return t
 
@@ -699,6 +738,11 @@ class Study:
                 "config": json.loads(_dumps(self._config_dict())),
             }
             stored = _read_definition(self._conn, self._where)
+            if stored is None and _has_trials(self._conn):
+                raise StudyError(
+                    f"{self._where} holds trials but no study definition (damaged or edited); "
+                    "choose another --study path"
+                )
             if stored is None:
                 self._create(mine)
                 stored = _read_definition(self._conn, self._where)

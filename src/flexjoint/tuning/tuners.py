@@ -370,12 +370,17 @@ class PaperTuner(Tuner):
             return
         for params, cost in history:
             self.tell(params, cost)
-        rs = snapshot["random_state"]
-        self._opt._random_state.set_state(
-            ("MT19937", np.array(rs["key"], dtype=np.uint32), rs["pos"], rs["has_gauss"], rs["gauss"])
-        )
-        self.n_asked = int(snapshot["n_asked"])
-        self._opt.acquisition_function.i = int(snapshot["acq_i"])
+        try:
+            rs = snapshot["random_state"]
+            self._opt._random_state.set_state(
+                ("MT19937", np.array(rs["key"], dtype=np.uint32), rs["pos"], rs["has_gauss"], rs["gauss"])
+            )
+            self.n_asked = int(snapshot["n_asked"])
+            self._opt.acquisition_function.i = int(snapshot["acq_i"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StudyError(
+                f"the stored state of tuner 'paper' is damaged ({exc!r}); start a new study path"
+            ) from None
 
 
 # ---------------------------------------------------------------------- optuna

@@ -1,0 +1,199 @@
+"""Tuner comparison (issue 5): flexjoint's ``safe-bo`` against the paper's GP-UCB and others.
+
+Problems (150 episodes per study, study seeds 0 … N-1):
+
+* ``pd-pd``  — stage 1, the 4 cascaded-PD gains in the paper's box;
+* ``flr``    — stage 2, the 8 FLR bounds of ``fuzzy-fuzzy`` with the *published* stage-1
+  gains fixed (so the regulators have something to improve);
+
+each without disturbance and with the paper's uniform ±10 rad/s² disturbance.
+
+Reported per tuner: best cost after 25 / 50 / 150 episodes (median and range over seeds),
+episodes run with gains the analysis finds unstable (or that diverged), and tuner
+overhead per study. The yardstick is the box optimum found by SciPy's differential
+evolution with a large budget (vectorized over the batch kernel, several restarts).
+
+With disturbance a study's "best" is a single noisy episode, so the score is the mean
+cost of its best parameters over 20 fixed evaluation seeds, and the DE yardstick
+minimizes that same 20-seed mean (common random numbers).
+
+Run::
+
+    PYTHONPATH=src python benchmarks/bench_tuners.py                  # everything (long: the paper tuner)
+    PYTHONPATH=src python benchmarks/bench_tuners.py --seeds 3 --tuners safe-bo,paper --problems pd-pd
+    PYTHONPATH=src python benchmarks/bench_tuners.py --quick           # smoke run
+
+Writes ``benchmarks/results/tuners.json`` and ``benchmarks/results/tuners_curves.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from flexjoint import paper_preset, simulate_batch
+from flexjoint.tuning import Study, default_space, flr_space
+
+OUT = Path(__file__).resolve().parent / "results"
+EVAL_SEEDS = np.arange(10_000, 10_020)
+
+
+def space_for(problem: str):
+    if problem == "pd-pd":
+        return default_space("pd-pd")
+    return flr_space("fuzzy-fuzzy", paper_preset("pd-pd"))
+
+
+def mean_cost(space, params_rows: np.ndarray, dist: str) -> np.ndarray:
+    """Cost of each row (free parameters) — mean over EVAL_SEEDS with disturbance."""
+    names = space.names
+    gains = space.gains_array([dict(zip(names, r, strict=True)) for r in params_rows])
+    if dist == "none":
+        c = simulate_batch(space.controller, gains).cost
+        return np.where(np.isfinite(c), c, 1e4)
+    g = np.repeat(gains, EVAL_SEEDS.size, axis=0)
+    seeds = np.tile(EVAL_SEEDS, gains.shape[0])
+    c = simulate_batch(space.controller, g, seeds=seeds, disturbance="uniform").cost
+    c = np.where(np.isfinite(c), c, 1e4).reshape(gains.shape[0], EVAL_SEEDS.size)
+    return c.mean(axis=1)
+
+
+def de_reference(space, dist: str, restarts: int, maxiter: int) -> dict:
+    best = None
+    t0 = time.perf_counter()
+    for r in range(restarts):
+        res = differential_evolution(
+            lambda x: mean_cost(space, np.atleast_2d(x.T), dist), list(zip(space.lower, space.upper, strict=True)),
+            vectorized=True, popsize=30 if dist == "none" else 12, maxiter=maxiter, tol=1e-12,
+            seed=r, polish=False, updating="deferred",
+        )
+        if best is None or res.fun < best["cost"]:
+            best = {"cost": float(res.fun), "params": dict(zip(space.names, map(float, res.x), strict=True))}
+    best["wall_s"] = time.perf_counter() - t0
+    return best
+
+
+def run_study(space, tuner: str, seed: int, dist: str, budget: int) -> dict:
+    with Study(None, space, tuner=tuner, seed=seed, budget=budget, disturbance=dist) as st:
+        res = st.run(progress=False)
+    bsf = np.asarray(res.best_so_far, dtype=float)
+    final = float(res.best_cost)
+    if dist != "none" and res.best_params is not None:
+        row = np.array([[res.best_params[n] for n in space.names]])
+        final = float(mean_cost(space, row, dist)[0])
+    return {
+        "seed": seed, "best_so_far": bsf.tolist(), "final": final,
+        "unstable": int(res.unstable_episodes), "tuner_s": float(res.tuner_time_s),
+        "sim_s": float(res.sim_time_s), "best_params": res.best_params,
+    }
+
+
+def summarize(runs: list[dict], ref: float, checkpoints=(25, 50, 150)) -> dict:
+    out: dict = {"n_seeds": len(runs)}
+    for k in checkpoints:
+        vals = [r["best_so_far"][min(k, len(r["best_so_far"])) - 1] for r in runs]
+        out[f"best@{k}"] = [float(np.median(vals)), float(np.min(vals)), float(np.max(vals))]
+    finals = np.array([r["final"] for r in runs])
+    out["final_median"] = float(np.median(finals))
+    out["final_worst"] = float(np.max(finals))
+    out["gap_median_pct"] = float((np.median(finals) / ref - 1) * 100)
+    out["gap_worst_pct"] = float((np.max(finals) / ref - 1) * 100)
+    out["unstable_total"] = int(sum(r["unstable"] for r in runs))
+    out["tuner_s_median"] = float(np.median([r["tuner_s"] for r in runs]))
+    out["tuner_s_max"] = float(np.max([r["tuner_s"] for r in runs]))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--paper-seeds", type=int, default=None, help="seeds for the (slow) paper tuner")
+    ap.add_argument("--tuners", default="safe-bo,paper,tpe,cmaes,random")
+    ap.add_argument("--problems", default="pd-pd,flr")
+    ap.add_argument("--disturbances", default="none,uniform")
+    ap.add_argument("--budget", type=int, default=150)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--output", default=str(OUT))
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.seeds, args.budget = 2, 30
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "tuners.json"
+    data = json.loads(path.read_text()) if path.exists() and not args.quick else {}
+    for problem in args.problems.split(","):
+        for dist in args.disturbances.split(","):
+            key = f"{problem}/{dist}"
+            space = space_for(problem)
+            entry = data.setdefault(key, {"runs": {}})
+            if "de" not in entry:
+                restarts, maxiter = (1, 40) if args.quick else ((3, 400) if dist == "none" else (2, 150))
+                entry["de"] = de_reference(space, dist, restarts, maxiter)
+                print(f"{key}: DE reference {entry['de']['cost']:.5g} ({entry['de']['wall_s']:.0f} s)", flush=True)
+            ref = entry["de"]["cost"]
+            for tuner in args.tuners.split(","):
+                n = args.paper_seeds if (tuner == "paper" and args.paper_seeds) else args.seeds
+                runs = entry["runs"].setdefault(tuner, [])
+                have = {r["seed"] for r in runs}
+                for seed in range(n):
+                    if seed in have:
+                        continue
+                    runs.append(run_study(space, tuner, seed, dist, args.budget))
+                    r = runs[-1]
+                    print(f"{key} {tuner:8s} seed {seed}: final {r['final']:.5g} "
+                          f"({(r['final'] / ref - 1) * 100:+.2f} %), unstable {r['unstable']}, "
+                          f"tuner {r['tuner_s']:.2f} s", flush=True)
+                    path.write_text(json.dumps(data, indent=1))
+                entry.setdefault("summary", {})[tuner] = summarize(runs, ref)
+                path.write_text(json.dumps(data, indent=1))
+    print_table(data)
+    plot(data, out / "tuners_curves.png")
+    return 0
+
+
+def print_table(data: dict) -> None:
+    print("\n| problem | tuner | seeds | median best@25 | @50 | @150 | gap to DE: median | worst "
+          "| unstable run | tuner s/study |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for key, entry in data.items():
+        ref = entry["de"]["cost"]
+        print(f"| {key} | de (reference, {entry['de']['wall_s']:.0f} s) | — | — | — | {ref:.4g} | 0 | 0 | — | — |")
+        for tuner, s in entry.get("summary", {}).items():
+            print(f"| {key} | {tuner} | {s['n_seeds']} | {s['best@25'][0]:.4g} | {s['best@50'][0]:.4g} | "
+                  f"{s['best@150'][0]:.4g} | {s['gap_median_pct']:+.2f} % | {s['gap_worst_pct']:+.2f} % | "
+                  f"{s['unstable_total']} | {s['tuner_s_median']:.2f} |")
+
+
+def plot(data: dict, path: Path) -> None:
+    from flexjoint.plots import pyplot
+
+    plt = pyplot()
+    keys = [k for k in data if data[k].get("runs")]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
+    for ax, key in zip(axes[0], keys, strict=True):
+        entry = data[key]
+        for i, (tuner, runs) in enumerate(entry["runs"].items()):
+            a = np.array([r["best_so_far"] for r in runs], dtype=float)
+            ep = np.arange(1, a.shape[1] + 1)
+            ax.plot(ep, np.median(a, axis=0), color=f"C{i}", label=f"{tuner} ({a.shape[0]})")
+            ax.fill_between(ep, a.min(axis=0), a.max(axis=0), color=f"C{i}", alpha=0.15)
+        ax.axhline(entry["de"]["cost"], color="k", ls=":", label="DE optimum")
+        ax.set_yscale("log")
+        ax.set_title(key + (" (best observed, noisy)" if key.endswith("uniform") else ""), fontsize="small")
+        ax.set_xlabel("episode")
+        ax.set_ylabel("best cost so far J (rad)")
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize="x-small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
