@@ -267,6 +267,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("top-no-command", [], "required"),
 ]
 
+
 def _snapshot(root: Path) -> dict[str, bytes | None]:
     """Every path under ``root`` with its bytes (``None`` for directories)."""
     out: dict[str, bytes | None] = {}
@@ -307,7 +308,9 @@ def study_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
     _edit(study, d / "listparams.db", "UPDATE trials SET params = '[1, 2]' WHERE idx = 1")
     _edit(study, d / "definition.db", "UPDATE study SET space = '[['")
     _edit(study, d / "schema.db", "UPDATE study SET schema_version = 99")
-    _edit(study, d / "badstate.db", "UPDATE trials SET tuner_state = '{\"x\": 1}' WHERE idx = 3")
+    # budget 5 stored: resuming it replays the (damaged) snapshot without changing the file first
+    _edit(study, d / "badstate.db", "UPDATE trials SET tuner_state = '{\"x\": 1}' WHERE idx = 3",
+          "UPDATE study SET budget = 5")
     _edit(study, d / "nodefinition.db", "DELETE FROM study")
     conn = sqlite3.connect(d / "other.sqlite")
     conn.execute("CREATE TABLE results (name TEXT, value REAL)")

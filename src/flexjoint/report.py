@@ -115,7 +115,7 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add("Note: the stage-2 bounds of the reproduced/flexjoint fuzzy controllers sit on top of *their own* "
         "stage-1 gains (the `fuzzy-fuzzy` gains equal the `pd-pd` row above).\n")
     for name, why in r.get("flexjoint_not_tuned", {}).items():
-        add(f"flexjoint's tuner did not tune `{name}`: {why} Its column repeats the paper protocol's "
+        add(f"flexjoint's tuner did not tune `{name}`: {why}. Its column repeats the paper protocol's "
             f"values for `{name}`.\n")
 
     # ------------------------------------------------------------------ convergence
@@ -131,8 +131,8 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
                           d.get("wall_time_s")])
     add(_table(["tuner", "stage", "best cost J (rad)", "episodes", "unstable episodes", "wall time (s)"],
                srows) + "\n")
-    add("Best costs during tuning are single noisy episodes when tuning under disturbance; section 4 "
-        "re-evaluates every set on common seeds.\n")
+    add("Best costs during tuning are single noisy episodes when tuning under disturbance; the tables "
+        "below re-evaluate every set without disturbance and on common disturbance seeds.\n")
 
     # ------------------------------------------------------------------ tracking
     for kind, title in (("step", "Step (\"square-wave\") tracking"), ("sine", "Sine tracking")):
@@ -226,7 +226,16 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
             f"disturbance, {_pct_lower(ev['flexjoint'][c]['cost_step'], ev['published'][c]['cost_step'])} than the "
             f"published values and {_pct_lower(ev['flexjoint'][c]['cost_step'], ev['paper_protocol'][c]['cost_step'])} "
             f"than the paper protocol rerun here.")
+    for s in SETS:
+        f_, p_ = ev[s]["fuzzy-fuzzy"], ev[s]["pd-pd"]
+        add(f"- Within {TITLES[s]}: fuzzyPD vs PD, J {_f(f_['cost_step'])} vs {_f(p_['cost_step'])} rad "
+            f"({_pct_lower(f_['cost_step'], p_['cost_step'])}), mean J under disturbance "
+            f"{_f(f_['cost_step_uniform_mean'])} vs {_f(p_['cost_step_uniform_mean'])} rad "
+            f"({_pct_lower(f_['cost_step_uniform_mean'], p_['cost_step_uniform_mean'])}); peak torque "
+            f"{_f(f_['step_peak_torque'])} vs {_f(p_['step_peak_torque'])} N·m.")
     add("")
+    add("Lower cost is bought with larger torque: compare the peak |u| column of the step-metrics table "
+        "before reading a lower J as a better controller for a real machine.\n")
     add("## Reproducing\n")
     add(f"`flexjoint reproduce --seed {o['seed']}{' --quick' if o['quick'] else ''} --output DIR` regenerates every "
         "number; studies in `DIR/studies` are resumed, not recomputed. Tables are also written as CSV: "
