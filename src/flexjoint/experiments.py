@@ -127,26 +127,6 @@ def _csv_cell(v: Any) -> Any:
     return v
 
 
-def _fmt(v: Any, digits: int = 4) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "—"
-        if math.isinf(v):
-            return "∞ (diverged)" if v > 0 else "−∞"
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
-def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_fmt(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
 def _eval_seeds(seed: int, n: int) -> list[int]:
     """Evaluation disturbance seeds, derived from the master seed (disjoint from tuning's)."""
     ss = np.random.SeedSequence([seed, 0x45564C])  # "EVL"

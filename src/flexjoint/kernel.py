@@ -188,6 +188,29 @@ def _episode(
     return cost, False, n_control, j + 1
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _episode_into(
+    b: int, modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
+    dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],
+    ref: NDArray[np.float64], dist: NDArray[np.float64],
+    dt: float, spc: int, n_control: int, integrator: int, limit: float, record: bool,
+    rec_x: NDArray[np.float64], rec_c: NDArray[np.float64], rec_d: NDArray[np.float64],
+    cost: NDArray[np.float64], diverged: NDArray[np.bool_], n_done: NDArray[np.int64],
+    n_states: NDArray[np.int64], final: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """Run episode ``b`` of a batch and store its outputs (shared by both batch kernels)."""
+    i = np.int64(b)  # a prange index may arrive unsigned; keep every index signed
+    r = i * np.int64(1 if record else 0)
+    c, dv, nd, ns = _episode(
+        modes[i], gains[i], plants[i], dom, x0[i], seeds[i], ref, dist,
+        dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[i],
+    )
+    cost[i] = c
+    diverged[i] = dv
+    n_done[i] = nd
+    n_states[i] = ns
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def run_batch(
     modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
@@ -204,17 +227,9 @@ def run_batch(
     disturbance stream ``default_rng(seeds[b])``; with ``record`` its trajectory goes
     to ``rec_x[b]`` (states), ``rec_c[b]`` (:data:`CONTROL_SIGNALS`) and ``rec_d[b]``.
     """
-    rmul = 1 if record else 0
     for b in prange(modes.shape[0]):
-        r = b * rmul
-        c, dv, nd, ns = _episode(
-            modes[b], gains[b], plants[b], dom, x0[b], seeds[b], ref, dist,
-            dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[b],
-        )
-        cost[b] = c
-        diverged[b] = dv
-        n_done[b] = nd
-        n_states[b] = ns
+        _episode_into(b, modes, gains, plants, dom, x0, seeds, ref, dist, dt, spc, n_control, integrator,
+                      limit, record, rec_x, rec_c, rec_d, cost, diverged, n_done, n_states, final)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -228,14 +243,6 @@ def run_batch_serial(
     n_states: NDArray[np.int64], final: NDArray[np.float64],
 ) -> None:  # pragma: no cover - compiled
     """:func:`run_batch` on the calling thread only (its own compiled function and cache entry)."""
-    rmul = 1 if record else 0
     for b in range(modes.shape[0]):
-        r = b * rmul
-        c, dv, nd, ns = _episode(
-            modes[b], gains[b], plants[b], dom, x0[b], seeds[b], ref, dist,
-            dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[b],
-        )
-        cost[b] = c
-        diverged[b] = dv
-        n_done[b] = nd
-        n_states[b] = ns
+        _episode_into(b, modes, gains, plants, dom, x0, seeds, ref, dist, dt, spc, n_control, integrator,
+                      limit, record, rec_x, rec_c, rec_d, cost, diverged, n_done, n_states, final)

@@ -4,6 +4,7 @@
 * :class:`Objective` — cost ``J`` of an episode (or the mean of ``R``) with a finite
   penalty for divergence; :func:`episode_seeds` — the documented seed rule.
 * :class:`Tuner` and the registry (:func:`make_tuner`, :func:`register_tuner`):
+  ``safe-bo`` (the default: stability-certified GP-EI on log J, :mod:`.safe`),
   ``paper`` (bayes_opt GP-UCB, κ = 2.576, 5 random points), ``random``, ``tpe`` and
   ``cmaes`` (Optuna, optional), ``de`` (SciPy differential evolution, global reference).
 * :class:`Study` / :func:`run_study` — the loop with SQLite storage, resume, progress,
@@ -26,6 +27,7 @@ from .objective import (
     tuner_seed,
 )
 from .pipelines import PROTOCOL_STUDIES, ProtocolResult, tune_paper_protocol
+from .safe import NoCertifiedGainsError, SafeBOTuner
 from .space import DEFAULT_BOUNDS, STAGE1_GAINS, SearchSpace, controller_parameters, default_space, flr_space
 from .study import SCHEMA_VERSION, Study, StudyResult, export_csv, load_study, run_study
 from .tuners import (
@@ -53,11 +55,13 @@ __all__ = [
     "ConvergenceData",
     "DETuner",
     "EpisodeOutcome",
+    "NoCertifiedGainsError",
     "Objective",
     "OptunaTuner",
     "PaperTuner",
     "ProtocolResult",
     "RandomTuner",
+    "SafeBOTuner",
     "SearchSpace",
     "Study",
     "StudyResult",

@@ -215,7 +215,7 @@ def tune_paper_protocol(
     Parameters
     ----------
     tuner : str
-        Tuner of every study (default :data:`DEFAULT_TUNER`, the paper's GP-UCB).
+        Tuner of every study (default :data:`DEFAULT_TUNER`, ``safe-bo``; ``paper`` is the paper's GP-UCB).
     seed : int
         Study seed shared by every study.
     budget : int
