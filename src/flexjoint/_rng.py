@@ -7,7 +7,8 @@ bit-exact copy: NumPy's ``SeedSequence`` entropy mixing for a non-negative integ
 seed, PCG64 (128-bit LCG, XSL-RR output) and ``random()`` = ``(next64 >> 11) · 2⁻⁵³``.
 The tests compare the two streams value for value.
 
-State layout (``uint64[4]``): PCG64 state high/low words, increment high/low words.
+The generator state is four ``uint64`` words (state high/low, increment high/low) held
+in the caller's local variables, so the kernel keeps it in registers.
 """
 
 from __future__ import annotations
@@ -16,9 +17,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["STATE_SIZE", "pcg64_double", "pcg64_doubles", "pcg64_seed"]
-
-STATE_SIZE = 4
+__all__ = ["pcg64_doubles", "pcg64_draw", "pcg64_seed"]
 
 _M32 = np.uint64(0xFFFFFFFF)
 _S32 = np.uint64(32)
@@ -71,20 +70,20 @@ def _mix(x: np.uint64, y: np.uint64) -> np.uint64:  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _step(state: NDArray[np.uint64]) -> None:  # pragma: no cover - compiled
-    """``state = state * MULT + inc`` modulo 2**128."""
-    sh, sl = state[0], state[1]
+def _advance(
+    sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
+) -> tuple[np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """``state * MULT + inc`` modulo 2**128, as (high, low) words."""
     lo = sl * _MUL_LO
     hi = _mulhi(sl, _MUL_LO) + sh * _MUL_LO + sl * _MUL_HI
-    lo2 = lo + state[3]
+    lo2 = lo + il
     carry = _ONE if lo2 < lo else _ZERO
-    state[0] = hi + state[2] + carry
-    state[1] = lo2
+    return hi + ih + carry, lo2
 
 
 @numba.njit(cache=True, nogil=True)
-def pcg64_seed(state: NDArray[np.uint64], seed: np.uint64) -> None:  # pragma: no cover
-    """Set ``state`` to that of ``numpy.random.default_rng(seed)`` (``seed`` < 2**64)."""
+def pcg64_seed(seed: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64, np.uint64]:  # pragma: no cover
+    """State ``(state_hi, state_lo, inc_hi, inc_lo)`` of ``numpy.random.default_rng(seed)``."""
     # SeedSequence(seed): entropy as little-endian 32-bit words ([0] for seed 0).
     words = np.zeros(2, dtype=np.uint64)
     words[0] = seed & _M32
@@ -113,40 +112,35 @@ def pcg64_seed(state: NDArray[np.uint64], seed: np.uint64) -> None:  # pragma: n
     i_hi = out[4] | (out[5] << _S32)
     i_lo = out[6] | (out[7] << _S32)
     # pcg_setseq_128_srandom_r(initstate = (s_hi, s_lo), initseq = (i_hi, i_lo))
-    state[2] = (i_hi << _ONE) | (i_lo >> _C63)
-    state[3] = (i_lo << _ONE) | _ONE
-    state[0] = _ZERO
-    state[1] = _ZERO
-    _step(state)
-    lo = state[1] + s_lo
-    carry = _ONE if lo < state[1] else _ZERO
-    state[0] = state[0] + s_hi + carry
-    state[1] = lo
-    _step(state)
+    ih = (i_hi << _ONE) | (i_lo >> _C63)
+    il = (i_lo << _ONE) | _ONE
+    sh, sl = _advance(_ZERO, _ZERO, ih, il)
+    lo = sl + s_lo
+    carry = _ONE if lo < sl else _ZERO
+    sh, sl = _advance(sh + s_hi + carry, lo, ih, il)
+    return sh, sl, ih, il
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def pcg64_next64(state: NDArray[np.uint64]) -> np.uint64:  # pragma: no cover - compiled
-    """Next 64-bit output (XSL-RR of the stepped state)."""
-    _step(state)
-    hi = state[0]
-    v = hi ^ state[1]
-    rot = hi >> _S58
-    return (v >> rot) | (v << ((_C64 - rot) & _C63))
+def pcg64_draw(
+    sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
+) -> tuple[np.uint64, np.uint64, float]:  # pragma: no cover - compiled
+    """Step the state and return ``(state_hi, state_lo, double in [0, 1))`` as ``Generator.random()``.
 
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def pcg64_double(state: NDArray[np.uint64]) -> float:  # pragma: no cover - compiled
-    """Next double in [0, 1), as ``Generator.random()``."""
-    return float(pcg64_next64(state) >> _S11) * _INV53
+    The state lives in the caller's local variables (registers), not in memory.
+    """
+    sh, sl = _advance(sh, sl, ih, il)
+    v = sh ^ sl
+    rot = sh >> _S58
+    out = (v >> rot) | (v << ((_C64 - rot) & _C63))
+    return sh, sl, float(out >> _S11) * _INV53
 
 
 @numba.njit(cache=True)
 def pcg64_doubles(seed: np.uint64, n: int) -> NDArray[np.float64]:  # pragma: no cover
     """The first ``n`` doubles of ``default_rng(seed).random(n)`` (used by the tests)."""
-    state = np.empty(STATE_SIZE, dtype=np.uint64)
-    pcg64_seed(state, seed)
+    sh, sl, ih, il = pcg64_seed(seed)
     out = np.empty(n)
     for i in range(n):
-        out[i] = pcg64_double(state)
+        sh, sl, out[i] = pcg64_draw(sh, sl, ih, il)
     return out

@@ -304,7 +304,7 @@ def load_gains(source: str | Path, name: str) -> ControllerSpec:
         raise ConfigError(f"gains file {str(path)!r}: {exc}") from None
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def control_law(
     mode: int,
     x1: float, x2: float, x3: float, x4: float,

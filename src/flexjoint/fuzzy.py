@@ -74,7 +74,7 @@ _KP = KP_RULES.copy()
 _KD = KD_RULES.copy()
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fire(x: float, lo: float, hi: float) -> tuple[int, float]:  # pragma: no cover - compiled
     """Return ``(i, g)``: the input fires term ``i`` with grade ``1 - g`` and ``i + 1`` with ``g``."""
     if x < lo:
@@ -90,7 +90,7 @@ def _fire(x: float, lo: float, hi: float) -> tuple[int, float]:  # pragma: no co
     return i, s - i
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def flr_scalar(
     e: float, de: float,
     e_lo: float, e_hi: float, de_lo: float, de_hi: float,

@@ -26,7 +26,7 @@ import numpy as np
 from numba import prange
 from numpy.typing import NDArray
 
-from ._rng import STATE_SIZE, pcg64_double, pcg64_seed
+from ._rng import pcg64_draw, pcg64_seed
 from .controllers import control_law
 from .plant import plant_rhs
 from .references import reference_value
@@ -42,7 +42,7 @@ CONTROL_SIGNALS: tuple[str, ...] = (
 N_CONTROL_SIGNALS = len(CONTROL_SIGNALS)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _step(
     x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
     p: NDArray[np.float64], dt: float, integrator: int,
@@ -64,13 +64,14 @@ def _step(
     )
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _bad(x1: float, x2: float, x3: float, x4: float, limit: float) -> bool:  # pragma: no cover
-    # NaN fails every comparison, so "not (|x| <= limit)" catches NaN and inf too.
-    return not (abs(x1) <= limit and abs(x2) <= limit and abs(x3) <= limit and abs(x4) <= limit)
+    # NaN fails every comparison, so "not (|x| <= limit)" catches NaN and inf too; "&" (not
+    # "and") keeps it branch-free.
+    return not ((abs(x1) <= limit) & (abs(x2) <= limit) & (abs(x3) <= limit) & (abs(x4) <= limit))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _deterministic_disturbance(t: float, dist: NDArray[np.float64]) -> tuple[float, float]:  # pragma: no cover
     kind = int(dist[0])
     if kind == 2:  # step
@@ -87,7 +88,7 @@ def _deterministic_disturbance(t: float, dist: NDArray[np.float64]) -> tuple[flo
     return 0.0, 0.0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def integrate(
     x: NDArray[np.float64], u: float, d: NDArray[np.float64], p: NDArray[np.float64],
     dt: float, integrator: int, limit: float,
@@ -127,7 +128,7 @@ def integrate(
     return False
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _episode(
     mode: int, gains: NDArray[np.float64], p: NDArray[np.float64], dom: NDArray[np.float64],
     x0: NDArray[np.float64], seed: np.uint64, ref: NDArray[np.float64], dist: NDArray[np.float64],
@@ -136,12 +137,10 @@ def _episode(
     final: NDArray[np.float64],
 ) -> tuple[float, bool, int, int]:  # pragma: no cover - compiled
     """Run one episode; return ``(cost, diverged, n_control_done, n_states)``."""
-    rng = np.empty(STATE_SIZE, dtype=np.uint64)
     kind = int(dist[0])
     uniform = kind == 1
     per_control = dist[3] != 0.0
-    if uniform:
-        pcg64_seed(rng, seed)
+    sh, sl, ih, il = pcg64_seed(seed if uniform else np.uint64(0))
     a1, a2 = dist[1], dist[2]
     w1, w2 = a1 - (-a1), a2 - (-a2)
     tc = spc * dt
@@ -165,13 +164,17 @@ def _episode(
             rec_c[n, 4], rec_c[n, 5], rec_c[n, 6] = u, dkp1, dkd1
             rec_c[n, 7], rec_c[n, 8] = dkp2, dkd2
         if uniform and per_control:
-            d1 = -a1 + w1 * pcg64_double(rng)
-            d2 = -a2 + w2 * pcg64_double(rng)
+            sh, sl, r1 = pcg64_draw(sh, sl, ih, il)
+            sh, sl, r2 = pcg64_draw(sh, sl, ih, il)
+            d1 = -a1 + w1 * r1
+            d2 = -a2 + w2 * r2
         for _ in range(spc):
             if uniform:
                 if not per_control:
-                    d1 = -a1 + w1 * pcg64_double(rng)
-                    d2 = -a2 + w2 * pcg64_double(rng)
+                    sh, sl, r1 = pcg64_draw(sh, sl, ih, il)
+                    sh, sl, r2 = pcg64_draw(sh, sl, ih, il)
+                    d1 = -a1 + w1 * r1
+                    d2 = -a2 + w2 * r2
             elif kind != 0:
                 d1, d2 = _deterministic_disturbance(j * dt, dist)
             y1, y2, y3, y4 = _step(x1, x2, x3, x4, u, d1, d2, p, dt, integrator)
@@ -188,7 +191,7 @@ def _episode(
     return cost, False, n_control, j + 1
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _episode_into(
     b: int, modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
     dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],
@@ -211,7 +214,7 @@ def _episode_into(
     n_states[i] = ns
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def run_batch(
     modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
     dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],
@@ -232,7 +235,7 @@ def run_batch(
                       limit, record, rec_x, rec_c, rec_d, cost, diverged, n_done, n_states, final)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def run_batch_serial(
     modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
     dom: NDArray[np.float64], x0: NDArray[np.float64], seeds: NDArray[np.uint64],

@@ -101,7 +101,7 @@ class PlantParams:
         return PlantParams(**{**self.to_dict(), **changes})
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def plant_rhs(
     x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
     p: NDArray[np.float64],

@@ -104,7 +104,7 @@ class Reference:
         return pos.reshape(ta.shape), vel.reshape(ta.shape)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def reference_value(t: float, ref: NDArray[np.float64]) -> tuple[float, float]:  # pragma: no cover
     """``(x1d(t), x1d'(t))`` of a packed reference, compiled."""
     kind = int(ref[0])
