@@ -120,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--budget", type=int, default=150)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--output", default=str(OUT))
+    ap.add_argument("--merge", action="append", default=[], metavar="JSON",
+                    help="also take the problems of another run's tuners.json (then only report)")
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.budget = 2, 30
@@ -127,6 +129,16 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "tuners.json"
     data = json.loads(path.read_text()) if path.exists() and not args.quick else {}
+    if args.merge:
+        for other in args.merge:
+            for key, entry in json.loads(Path(other).read_text()).items():
+                data[key] = entry
+        for entry in data.values():
+            entry["summary"] = {t: summarize(r, entry["de"]["cost"]) for t, r in entry["runs"].items() if r}
+        path.write_text(json.dumps(data, indent=1))
+        print_table(data)
+        plot(data, out / "tuners_curves.png")
+        return 0
     for problem in args.problems.split(","):
         for dist in args.disturbances.split(","):
             key = f"{problem}/{dist}"
@@ -159,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def print_table(data: dict) -> None:
     print("\n| problem | tuner | seeds | median best@25 | @50 | @150 | gap to DE: median | worst "
-          "| unstable run | tuner s/study |")
+          "| unstable episodes run (sum over seeds) | tuner s/study (median) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for key, entry in data.items():
         ref = entry["de"]["cost"]

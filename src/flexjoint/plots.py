@@ -102,11 +102,14 @@ def plot_comparison(
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6))
     names = labels or [label(tr.controller.name) for tr in trajs]
-    for tr, name in zip(trajs, names, strict=True):
+    styles = ("-", "--", "-.", ":")
+    for i, (tr, name) in enumerate(zip(trajs, names, strict=True)):
+        # Distinct line styles too, so curves that overlap stay readable.
+        kw = {"label": name, "ls": styles[i % len(styles)], "lw": 1.6 if i % len(styles) == 0 else 1.4}
         if signal in ("x1", "x2", "x3", "x4"):
-            ax.plot(tr.t, tr.states[:, int(signal[1]) - 1], label=name)
+            ax.plot(tr.t, tr.states[:, int(signal[1]) - 1], **kw)
         else:
-            ax.step(tr.t_control, tr.signals[signal], where="post", label=name)
+            ax.step(tr.t_control, tr.signals[signal], where="post", **kw)
     if reference and trajs:
         ax.step(trajs[0].t_control, trajs[0].signals["x1d"], where="post", ls="--", color="k",
                 label="reference $x_{1d}$")
