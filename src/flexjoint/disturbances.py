@@ -91,11 +91,18 @@ class Disturbance:
         object.__setattr__(self, "width", positive("disturbance width", self.width))
 
     @classmethod
-    def from_name(cls, name: str | Disturbance) -> Disturbance:
-        """Return ``name`` if already a Disturbance, else the named default model."""
+    def from_name(cls, name: str | Disturbance | Mapping[str, Any]) -> Disturbance:
+        """Coerce a Disturbance, a kind name (its defaults) or a mapping of fields."""
         if isinstance(name, Disturbance):
             return name
-        return cls(kind=name)
+        if isinstance(name, str):
+            return cls(kind=name)
+        if isinstance(name, Mapping):
+            return cls.from_mapping(name)
+        raise ConfigError(
+            f"disturbance must be a name ('none', 'uniform', ...), a Disturbance or a mapping, "
+            f"got {type(name).__name__}"
+        )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> Disturbance:

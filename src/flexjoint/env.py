@@ -52,32 +52,6 @@ DEFAULT_DIVERGENCE_PENALTY = 1.0e4
 #: Names of the observation entries, in order.
 OBS_FIELDS: tuple[str, ...] = ("x1", "x2", "x3", "x4", "x1d", "x1d_dot")
 
-def _as_reference(value: object) -> Reference:
-    if isinstance(value, Reference):
-        return value
-    if isinstance(value, str):
-        return Reference.from_name(value)
-    if isinstance(value, Mapping):
-        return Reference.from_mapping(value)
-    raise ConfigError(
-        f"reference must be 'step', 'sine', 'square', a Reference or a mapping, "
-        f"got {type(value).__name__}"
-    )
-
-
-def _as_disturbance(value: object) -> Disturbance:
-    if isinstance(value, Disturbance):
-        return value
-    if isinstance(value, str):
-        return Disturbance.from_name(value)
-    if isinstance(value, Mapping):
-        return Disturbance.from_mapping(value)
-    raise ConfigError(
-        f"disturbance must be a name ('none', 'uniform', ...), a Disturbance or a mapping, "
-        f"got {type(value).__name__}"
-    )
-
-
 def _as_plant(value: object) -> PlantParams:
     if value is None:
         return PlantParams()
@@ -255,8 +229,8 @@ class FlexibleJointEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         if not isinstance(integrator, str):
             raise ConfigError(f"integrator must be a name, got {type(integrator).__name__}")
         config = SimConfig(integrator=integrator)
-        self.reference = _as_reference(reference)
-        self.disturbance = _as_disturbance(disturbance)
+        self.reference = Reference.from_name(reference)
+        self.disturbance = Disturbance.from_name(disturbance)
         self.plant = _as_plant(plant)
         self.config = config
         self.u_max = positive("u_max", u_max)

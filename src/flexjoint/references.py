@@ -67,11 +67,18 @@ class Reference:
         object.__setattr__(self, "period", positive("reference period", self.period))
 
     @classmethod
-    def from_name(cls, name: str | Reference) -> Reference:
-        """Return ``name`` if already a Reference, else the named default reference."""
+    def from_name(cls, name: str | Reference | Mapping[str, Any]) -> Reference:
+        """Coerce a Reference, a kind name (its defaults) or a mapping of fields."""
         if isinstance(name, Reference):
             return name
-        return cls(kind=name)
+        if isinstance(name, str):
+            return cls(kind=name)
+        if isinstance(name, Mapping):
+            return cls.from_mapping(name)
+        raise ConfigError(
+            f"reference must be 'step', 'sine', 'square', a Reference or a mapping, "
+            f"got {type(name).__name__}"
+        )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> Reference:
