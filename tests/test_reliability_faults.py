@@ -273,6 +273,7 @@ def test_sigint_stops_cleanly_and_resumes(tmp_path: Path, default_reference: Any
     assert proc.returncode == 130, text
     assert "rerun the same command to resume" in text
     assert "Traceback" not in text
+    assert out, text
     assert json.loads(out)["interrupted"] is True
     assert integrity(db) == "ok"
     rows = trial_rows(db)

@@ -185,3 +185,35 @@ def test_tuners_work_on_the_8_bound_space():
     for name in ("random", "paper", "tpe"):
         hist = _drive(make_tuner(name, space, 0, 7), obj, 7)
         assert all(space.contains(p) for p, _ in hist)
+
+
+@pytest.mark.parametrize("where", ["enter", "exit"])
+def test_ctrl_c_inside_the_quiet_context_gives_stdout_back(monkeypatch, where):
+    """A Ctrl-C that lands while bayes_opt's prints are silenced must not keep them silenced.
+
+    Found by the SIGINT fault test: a KeyboardInterrupt inside ``__enter__`` (after
+    stdout was swapped, before ``with`` could register ``__exit__``) swallowed the
+    command's JSON output.
+    """
+    import sys
+    from contextlib import contextmanager
+
+    import sklearn
+
+    from flexjoint.tuning import tuners as tuners_mod
+
+    original = sys.stdout
+
+    @contextmanager
+    def interrupting_config(**_: Any):
+        if where == "enter":
+            raise KeyboardInterrupt
+        yield
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sklearn, "config_context", interrupting_config)
+    q = tuners_mod._Quiet()
+    with pytest.raises(KeyboardInterrupt), q:
+        assert sys.stdout is not original  # silenced inside
+        print("hidden")
+    assert sys.stdout is original

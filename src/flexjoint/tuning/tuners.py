@@ -63,6 +63,7 @@ import abc
 import contextlib
 import io
 import queue
+import sys
 import threading
 import warnings
 from collections import deque
@@ -271,12 +272,20 @@ class RandomTuner(Tuner):
 
 # ----------------------------------------------------------------------- paper
 class _Quiet:
-    """Context for bayes_opt calls: one BLAS thread, no warnings, no prints, light checks."""
+    """Context for bayes_opt calls: one BLAS thread, no warnings, no prints, light checks.
+
+    ``bayes_opt`` prints a line for every duplicate point registered, so ``sys.stdout`` is
+    swapped for a buffer inside. A Ctrl-C can land anywhere, including inside
+    ``__enter__`` (after which ``with`` never calls ``__exit__``) or between the exit
+    callbacks, so the original stream is put back in a ``finally`` on both paths;
+    otherwise the command's own output (``flexjoint tune --json``) could vanish.
+    """
 
     _controller: Any = None
 
     def __init__(self) -> None:
         self._stack = contextlib.ExitStack()
+        self._stdout = sys.stdout
 
     def __enter__(self) -> _Quiet:
         import sklearn
@@ -285,15 +294,26 @@ class _Quiet:
         if _Quiet._controller is None:
             _Quiet._controller = ThreadpoolController()
         st = self._stack
-        st.enter_context(_Quiet._controller.limit(limits=1))
-        st.enter_context(warnings.catch_warnings())
-        warnings.simplefilter("ignore")
-        st.enter_context(contextlib.redirect_stdout(io.StringIO()))
-        st.enter_context(sklearn.config_context(assume_finite=True, skip_parameter_validation=True))
+        self._stdout = sys.stdout
+        try:
+            st.enter_context(_Quiet._controller.limit(limits=1))
+            st.enter_context(warnings.catch_warnings())
+            warnings.simplefilter("ignore")
+            st.enter_context(sklearn.config_context(assume_finite=True, skip_parameter_validation=True))
+            sys.stdout = io.StringIO()
+        except BaseException:
+            self._restore()
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._stack.close()
+        self._restore()
+
+    def _restore(self) -> None:
+        try:
+            self._stack.close()
+        finally:
+            sys.stdout = self._stdout
 
 
 @register_tuner
