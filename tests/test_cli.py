@@ -134,3 +134,32 @@ def test_console_subprocess(tmp_path: Path) -> None:
     assert bad.returncode == 2
     assert bad.stdout == ""
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_ctrl_c_outside_a_running_study_still_says_how_to_resume(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Ctrl-C while a study file is opened or replayed: exit 130, resume hint, no traceback."""
+    from flexjoint.tuning.study import Study
+
+    def interrupted_open(self: Study) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Study, "_open", interrupted_open)
+    rc = main(["tune", "--controller", "pd-pd", "--budget", "3", "--study", str(tmp_path / "s.db"),
+               "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 130
+    assert err.strip() == "flexjoint: interrupted; rerun the same command to resume"
+
+
+def test_ctrl_c_in_simulate_has_no_resume_hint(monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    import flexjoint.cli as cli
+
+    def interrupted(args: object) -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_run_simulate", interrupted)  # bound when main() builds the parser
+    assert main(["simulate", "--controller", "pd-pd"]) == 130
+    assert capsys.readouterr().err.strip() == "flexjoint: interrupted"

@@ -474,6 +474,8 @@ def test_reproduce_into_a_folder_with_foreign_studies(scratch: Path, capsys: pyt
     cap = capsys.readouterr()
     assert rc == 2
     last = cap.err.strip().splitlines()[-1]
-    assert last.startswith("flexjoint: error: ") and "stage1_pd-pd.sqlite" in last and "another" in last
+    assert last.startswith("flexjoint: error: ") and "stage1_pd-pd.sqlite" in last
+    # reproduce has no --study option: the fix it names is its own --output
+    assert "another --output directory" in last and "--study" not in last
     assert "Traceback" not in cap.err
     assert foreign.read_bytes() == before

@@ -65,3 +65,24 @@ def test_convergence_data_and_figure(tmp_path):
     assert "episode" in svg and "best cost J (rad)" in svg
     with pytest.raises(ConfigError):
         plot_convergence([runs, runs], tmp_path / "x", labels=["a"])
+
+
+class _DieOnUnpickle:
+    """Unpickling this in a worker ends the worker at once (as a SIGKILL or OOM would)."""
+
+    def __reduce__(self):
+        import os
+
+        return (os._exit, (3,))
+
+
+def test_a_dead_worker_is_a_study_error_not_an_interruption():
+    """A worker that dies without a Ctrl-C is reported as what it is, with the way to resume."""
+    from flexjoint.errors import StudyError
+    from flexjoint.tuning.pipelines import _run_jobs
+
+    space = default_space("pd-pd").to_dict()
+    jobs = [{"name": name, "space": space, "path": None, "progress": _DieOnUnpickle(),
+             "kwargs": {"tuner": "random", "budget": 2}} for name in ("stage1", "single-pd")]
+    with pytest.raises(StudyError, match=r"died unexpectedly.*rerun to resume"):
+        _run_jobs(jobs, True, {})

@@ -75,7 +75,29 @@ def test_file_study_resumes_to_a_larger_budget(tmp_path):
     prefix = run_study(SPACE, path, tuner="paper", seed=1, budget=5)
     assert _record(prefix) == tuple(x[:5] for x in _record(straight))
     loaded = load_study(path)
-    assert loaded.episodes == 5  # the stored budget is the last one requested
+    assert loaded.episodes == 11  # the stored budget is the last one run to: nothing hidden
+
+
+def test_budget_is_written_only_when_episodes_are_run_under_it(tmp_path, monkeypatch):
+    """Opening with another budget, or a resume refused before any episode, changes nothing."""
+    from flexjoint.tuning.tuners import PaperTuner
+
+    path = tmp_path / "s.sqlite"
+    run_study(SPACE, path, tuner="paper", seed=1, budget=4)
+    with Study(path, SPACE, tuner="paper", seed=1, budget=9) as st:
+        assert st.result().budget == 9  # this handle's view
+    assert load_study(path).budget == 4
+
+    def refuse(self, history, state):
+        raise StudyError("replayed history does not match")
+
+    monkeypatch.setattr(PaperTuner, "restore", refuse)
+    with pytest.raises(StudyError, match="does not match"), Study(path, SPACE, tuner="paper", seed=1, budget=9) as st:
+        st.run(progress=False)
+    assert load_study(path).budget == 4
+    monkeypatch.undo()
+    assert run_study(SPACE, path, tuner="paper", seed=1, budget=6).episodes == 6
+    assert load_study(path).budget == 6
 
 
 def test_resume_after_keyboard_interrupt_never_reruns(tmp_path, monkeypatch):
@@ -127,7 +149,10 @@ def test_reopening_with_other_settings_is_a_study_error(tmp_path, kwargs, what):
     args = {"tuner": "paper", "seed": 1, "budget": 3, **kwargs}
     with pytest.raises(StudyError, match=what) as ei:
         Study(path, SPACE, **args)
-    assert "\n" not in str(ei.value) and "new --study path" in str(ei.value)
+    assert "\n" not in str(ei.value) and "another --study path" in str(ei.value)
+    # front ends that pick the file themselves name their own fix
+    with pytest.raises(StudyError, match="use another --output directory"):
+        Study(path, SPACE, **args, elsewhere="another --output directory")
 
 
 def test_other_controller_or_space_is_a_study_error(tmp_path):

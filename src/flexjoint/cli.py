@@ -209,16 +209,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
+    command = None
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        command = args.command
         return int(args.func(args))
     except FlexjointError as exc:
         message = " ".join(str(exc).split())
         print(f"flexjoint: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("flexjoint: interrupted", file=sys.stderr)
+        # Studies commit every finished episode, so a Ctrl-C while a study is being
+        # opened or replayed (outside Study.run's own handler) loses nothing either.
+        hint = "; rerun the same command to resume" if command in ("tune", "reproduce") else ""
+        print(f"flexjoint: interrupted{hint}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # pragma: no cover - e.g. `flexjoint ... | head`
         return 0

@@ -149,7 +149,7 @@ def _tune(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
         res = tune_paper_protocol(
             tuner=tuner, seed=opts.seed, budget=opts.stage_budget,
             disturbance=opts.tuning_disturbance, study_dir=run.out / "studies" / tuner,
-            progress=opts.progress, parallel=True,
+            progress=opts.progress, parallel=True, elsewhere="another --output directory",
         )
         if res.interrupted:
             raise KeyboardInterrupt

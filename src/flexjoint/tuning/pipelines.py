@@ -186,8 +186,12 @@ def _run_jobs(
                 try:
                     res = f.result()
                 except BrokenProcessPool:
-                    interrupted = True
-                    continue
+                    if interrupted:  # Ctrl-C reached the workers too
+                        continue
+                    raise StudyError(
+                        f"the worker process running study {futs[f]!r} died unexpectedly "
+                        "(killed, or out of memory); finished episodes are saved, rerun to resume"
+                    ) from None
                 except NoCertifiedGainsError as exc:
                     skipped[futs[f]] = str(exc)
                     continue
@@ -209,6 +213,7 @@ def tune_paper_protocol(
     noise: str = "fresh",
     tuner_options: Mapping[str, Any] | None = None,
     stage2_budget: int | None = None,
+    elsewhere: str = "another study_dir",
 ) -> ProtocolResult:
     """Run stage 1 → stage 2 and the ablations (see the module table).
 
@@ -232,6 +237,9 @@ def tune_paper_protocol(
         Passed to every :class:`~flexjoint.tuning.study.Study`.
     stage2_budget : int, optional
         Budget of the FLR studies if different from ``budget``.
+    elsewhere : str
+        How error messages about a study file name the fix (see
+        :class:`~flexjoint.tuning.study.Study`); ``reproduce`` says ``--output``.
 
     Returns
     -------
@@ -251,7 +259,7 @@ def tune_paper_protocol(
         directory.mkdir(parents=True, exist_ok=True)
     kwargs: dict[str, Any] = {
         "tuner": tuner, "seed": seed, "disturbance": dist, "repeats": repeats, "noise": noise,
-        "tuner_options": dict(tuner_options or {}),
+        "tuner_options": dict(tuner_options or {}), "elsewhere": elsewhere,
     }
     settings = {
         "tuner": tuner, "seed": seed, "budget": budget, "stage2_budget": stage2_budget or budget,

@@ -79,6 +79,8 @@ __all__ = [
 
 #: Version of the SQLite layout.
 SCHEMA_VERSION = 1
+#: How error messages tell the user to pick another study file (``flexjoint tune``'s option).
+DEFAULT_ELSEWHERE = "another --study path"
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS study (
@@ -134,8 +136,9 @@ def _finite_or_none(v: float) -> float | None:
 class _Lock:
     """Exclusive advisory lock on ``PATH.lock`` (flock), released when the process ends."""
 
-    def __init__(self, db_path: Path) -> None:
+    def __init__(self, db_path: Path, elsewhere: str = DEFAULT_ELSEWHERE) -> None:
         self.path = db_path.with_name(db_path.name + ".lock")
+        self.elsewhere = elsewhere
         self._fd: int | None = None
 
     def acquire(self) -> None:
@@ -159,7 +162,7 @@ class _Lock:
                 who = f" (pid {holder})" if holder else ""
                 raise StudyError(
                     f"study {str(self.path)[:-5]!r} is open in another process{who}; "
-                    "wait for it to finish or use another --study path"
+                    f"wait for it to finish or use {self.elsewhere}"
                 ) from None
             # The holder may have removed the file between our open and flock; retry then.
             try:
@@ -433,7 +436,7 @@ def _stability(
 
 
 # --------------------------------------------------------------------- storage
-def _connect(path: Path | None, readonly: bool = False) -> sqlite3.Connection:
+def _connect(path: Path | None, readonly: bool = False, elsewhere: str = DEFAULT_ELSEWHERE) -> sqlite3.Connection:
     try:
         if path is None:
             conn = sqlite3.connect(":memory:", isolation_level=None)
@@ -442,19 +445,19 @@ def _connect(path: Path | None, readonly: bool = False) -> sqlite3.Connection:
         else:
             conn = sqlite3.connect(str(path), isolation_level=None, timeout=10.0)
         if path is not None and path.exists() and path.stat().st_size > 0:
-            _check_file(path)
+            _check_file(path, elsewhere)
         conn.execute("SELECT name FROM sqlite_master LIMIT 1").fetchall()
         if not readonly:
             conn.execute("PRAGMA journal_mode=WAL")
             conn.execute("PRAGMA synchronous=NORMAL")
     except sqlite3.DatabaseError as exc:
         raise StudyError(
-            f"{str(path)!r} is not a flexjoint study (SQLite: {exc}); choose another --study path"
+            f"{str(path)!r} is not a flexjoint study (SQLite: {exc}); choose {elsewhere}"
         ) from None
     return conn
 
 
-def _check_file(path: Path) -> None:
+def _check_file(path: Path, elsewhere: str = DEFAULT_ELSEWHERE) -> None:
     """Refuse a foreign or damaged SQLite file before changing anything in it.
 
     The check connection is ``immutable`` (no lock, no journal or ``-shm`` file), so a
@@ -465,20 +468,22 @@ def _check_file(path: Path) -> None:
         tables = {r[0] for r in check.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if tables and not {"study", "trials"} <= tables:
             raise StudyError(
-                f"{str(path)!r} is an SQLite file but not a flexjoint study; choose another --study path"
+                f"{str(path)!r} is an SQLite file but not a flexjoint study; choose {elsewhere}"
             )
         if tables:
             row = check.execute("PRAGMA quick_check").fetchone()
             if row is None or row[0] != "ok":
                 raise StudyError(
                     f"{str(path)!r} is a damaged study (SQLite quick_check: {row[0] if row else '?'}); "
-                    "restore it or choose another --study path"
+                    f"restore it or choose {elsewhere}"
                 )
     finally:
         check.close()
 
 
-def _read_definition(conn: sqlite3.Connection, where: str) -> dict[str, Any] | None:
+def _read_definition(
+    conn: sqlite3.Connection, where: str, elsewhere: str = DEFAULT_ELSEWHERE
+) -> dict[str, Any] | None:
     try:
         tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     except sqlite3.DatabaseError as exc:
@@ -486,7 +491,7 @@ def _read_definition(conn: sqlite3.Connection, where: str) -> dict[str, Any] | N
     if not tables:
         return None
     if not {"study", "trials"} <= tables:
-        raise StudyError(f"{where} is an SQLite file but not a flexjoint study; choose another --study path")
+        raise StudyError(f"{where} is an SQLite file but not a flexjoint study; choose {elsewhere}")
     try:
         row = conn.execute(
             "SELECT controller, space, tuner, tuner_options, seed, budget, config, "
@@ -652,6 +657,10 @@ class Study:
         (``common``, common random numbers).
     tuner_options : mapping, optional
         Tuner options (see the tuner classes).
+    elsewhere : str
+        How error messages name the fix "use another study file", default
+        ``"another --study path"``; front ends that choose the file themselves say
+        what the user should change instead (``reproduce``: its ``--output`` directory).
 
     Raises
     ------
@@ -684,6 +693,7 @@ class Study:
         repeats: int = 1,
         noise: str = "fresh",
         tuner_options: Mapping[str, Any] | None = None,
+        elsewhere: str = DEFAULT_ELSEWHERE,
     ) -> None:
         if not isinstance(space, SearchSpace):
             raise ConfigError(f"a study needs a SearchSpace, got {type(space).__name__}")
@@ -709,6 +719,7 @@ class Study:
         probe.close()
         self.path = None if path is None else Path(path)
         self._where = "in-memory study" if self.path is None else repr(str(self.path))
+        self.elsewhere = str(elsewhere)
         self._lock: _Lock | None = None
         self._conn: sqlite3.Connection | None = None
         self._trials = _Trials()
@@ -725,10 +736,10 @@ class Study:
                 raise StudyError(f"study path {str(self.path)!r} is a directory; give a file path")
             if not self.path.parent.is_dir():
                 raise StudyError(f"directory of study path {str(self.path)!r} does not exist")
-            self._lock = _Lock(self.path)
+            self._lock = _Lock(self.path, self.elsewhere)
             self._lock.acquire()
         try:
-            self._conn = _connect(self.path)
+            self._conn = _connect(self.path, elsewhere=self.elsewhere)
             mine = {
                 "controller": self.space.controller,
                 "space": json.loads(self.space.to_json()),
@@ -737,11 +748,11 @@ class Study:
                 "seed": self.seed,
                 "config": json.loads(_dumps(self._config_dict())),
             }
-            stored = _read_definition(self._conn, self._where)
+            stored = _read_definition(self._conn, self._where, self.elsewhere)
             if stored is None and _has_trials(self._conn):
                 raise StudyError(
                     f"{self._where} holds trials but no study definition (damaged or edited); "
-                    "choose another --study path"
+                    f"choose {self.elsewhere}"
                 )
             if stored is None:
                 self._create(mine)
@@ -750,9 +761,9 @@ class Study:
                     raise StudyError(f"cannot create study in {self._where}")
             else:
                 self._compare(stored, mine)
-                if int(stored["budget"]) != self.budget:
-                    self._conn.execute("UPDATE study SET budget = ? WHERE id = 1", (self.budget,))
-                    stored["budget"] = self.budget
+                # A different budget is written only once run() is about to spend
+                # episodes under it (see _store_budget): opening, reading or a refused
+                # resume leave the file as it was.
             self._definition = stored
             self._trials = _read_trials(self._conn, self._where)
         except BaseException:
@@ -798,7 +809,7 @@ class Study:
                     detail = f"different {', '.join(diff)}"
                 raise StudyError(
                     f"study {self._where} was made with another {label} ({detail}); "
-                    "rerun with the original settings to resume, or use a new --study path"
+                    f"rerun with the original settings to resume, or use {self.elsewhere}"
                 )
 
     # ------------------------------------------------------------- context
@@ -900,6 +911,7 @@ class Study:
                 # (and slow down badly on a loaded machine). The kernel's threads are Numba's.
                 with threadpool_limits(1):
                     tuner.restore(list(zip(t.params, t.objective, strict=True)), t.last_state)
+                    self._store_budget()
                     bar = self._progress(progress, desc, position)
                     best = min((c for c in t.cost if math.isfinite(c)), default=math.inf)
                     while self.n_done < self.budget:
@@ -911,6 +923,17 @@ class Study:
             if bar is not None:
                 bar.close()
         return self.result(interrupted=interrupted)
+
+    def _store_budget(self) -> None:
+        """Record this run's budget in the file (the budget the study was last run to)."""
+        conn = self._conn
+        if conn is None or int(self._definition.get("budget", self.budget)) == self.budget:
+            return
+        try:
+            conn.execute("UPDATE study SET budget = ? WHERE id = 1", (self.budget,))
+        except sqlite3.DatabaseError as exc:
+            raise StudyError(f"cannot update the budget of {self._where} (SQLite: {exc})") from None
+        self._definition["budget"] = self.budget
 
     def _step(self, tuner: Tuner, batch: int, best: float, bar: Any) -> float:
         conn = self._conn
