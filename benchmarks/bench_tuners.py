@@ -118,10 +118,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--problems", default="pd-pd,flr")
     ap.add_argument("--disturbances", default="none,uniform")
     ap.add_argument("--budget", type=int, default=150)
+    ap.add_argument("--only-seeds", default=None, metavar="LIST",
+                    help="run just these study seeds (comma-separated), e.g. to split one "
+                         "problem over two processes with separate --output and --merge")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--output", default=str(OUT))
     ap.add_argument("--merge", action="append", default=[], metavar="JSON",
-                    help="also take the problems of another run's tuners.json (then only report)")
+                    help="also take the studies of another run's tuners.json: the union per "
+                         "problem, tuner and seed (then only report)")
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.budget = 2, 30
@@ -132,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.merge:
         for other in args.merge:
             for key, entry in json.loads(Path(other).read_text()).items():
-                data[key] = entry
+                merge_entry(data, key, entry)
         for entry in data.values():
             entry["summary"] = {t: summarize(r, entry["de"]["cost"]) for t, r in entry["runs"].items() if r}
         path.write_text(json.dumps(data, indent=1))
@@ -153,7 +157,9 @@ def main(argv: list[str] | None = None) -> int:
                 n = args.paper_seeds if (tuner == "paper" and args.paper_seeds) else args.seeds
                 runs = entry["runs"].setdefault(tuner, [])
                 have = {r["seed"] for r in runs}
-                for seed in range(n):
+                wanted = range(n) if args.only_seeds is None else sorted(
+                    {int(x) for x in args.only_seeds.split(",")} & set(range(n)))
+                for seed in wanted:
                     if seed in have:
                         continue
                     runs.append(run_study(space, tuner, seed, dist, args.budget))
@@ -167,6 +173,21 @@ def main(argv: list[str] | None = None) -> int:
     print_table(data)
     plot(data, out / "tuners_curves.png")
     return 0
+
+
+def merge_entry(data: dict, key: str, entry: dict) -> None:
+    """Add another run's studies of one problem: the union of (tuner, seed), ours kept."""
+    mine = data.setdefault(key, entry)
+    if mine is entry:
+        return
+    if "de" in entry and "de" in mine and entry["de"]["cost"] != mine["de"]["cost"]:
+        raise SystemExit(f"{key}: the two runs have different DE references; cannot merge")
+    mine.setdefault("de", entry.get("de"))
+    for tuner, runs in entry.get("runs", {}).items():
+        ours = mine.setdefault("runs", {}).setdefault(tuner, [])
+        have = {r["seed"] for r in ours}
+        ours.extend(r for r in runs if r["seed"] not in have)
+        ours.sort(key=lambda r: r["seed"])
 
 
 def print_table(data: dict) -> None:
