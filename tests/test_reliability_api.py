@@ -183,6 +183,8 @@ API_BAD: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     ("study-not-a-space", lambda t: _tuning().Study(None, "pd-pd"), ConfigError, "SearchSpace"),
     ("study-budget-zero", lambda t: _study(None, budget=0), ParameterError, "budget must be a positive integer"),
     ("study-budget-fraction", lambda t: _study(None, budget=2.5), ParameterError, "budget"),
+    ("study-budget-huge", lambda t: _study(None, budget=10**20), ParameterError, "budget must be at most"),
+    ("study-repeats-huge", lambda t: _study(None, repeats=10**6), ParameterError, "repeats must be at most"),
     ("study-seed-negative", lambda t: _study(None, seed=-1), ParameterError, "[0, 2**63 - 1]"),
     ("study-noise", lambda t: _study(None, noise="pink"), ConfigError, "unknown noise mode"),
     ("study-path-directory", lambda t: _study(t), StudyError, "is a directory"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -50,3 +51,14 @@ def check_keys(where: str, data: Mapping[str, Any], allowed: Iterable[str]) -> N
             f"unknown key(s) {', '.join(map(repr, unknown))} in {where}; "
             f"allowed: {', '.join(sorted(allowed_set))}"
         )
+
+
+def path_arg(value: str) -> str:
+    """Argparse ``type`` for path options: refuse an empty (or blank) path.
+
+    An empty string would otherwise mean "the current directory" to :class:`pathlib.Path`
+    and, for ``--output``, write results where the user did not ask for them.
+    """
+    if not value.strip():
+        raise argparse.ArgumentTypeError("needs a non-empty path")
+    return value

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from ._validate import path_arg
 from .errors import ConfigError, FlexjointError
 
 __all__ = ["main", "prepare_output_dir", "strict_json"]
@@ -80,7 +81,7 @@ def _add_simulate(sub: Any) -> None:
 
     p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.")
     p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS)
-    p.add_argument("--gains", default="paper", help="'paper' or a TOML gains file")
+    p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
     p.add_argument("--reference", default="step", choices=REFERENCES)
     p.add_argument("--disturbance", default="none", choices=DISTURBANCES)
     p.add_argument("--amplitude", type=float, default=None,
@@ -94,7 +95,7 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--duration", type=float, default=10.0, help="episode length, s")
     p.add_argument("--x0", type=float, nargs=4, default=None, metavar=("X1", "X2", "X3", "X4"),
                    help="initial state (rad, rad/s, rad, rad/s)")
-    p.add_argument("--output", default=None, help="directory for CSV, figure and configuration")
+    p.add_argument("--output", type=path_arg, default=None, help="directory for CSV, figure and configuration")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_simulate)
 
@@ -154,7 +155,7 @@ def _add_analyze(sub: Any) -> None:
     p = sub.add_parser("analyze", help="stability analysis",
                        description="Transfer function, paper Jacobian, true sampled-data loop.")
     p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS)
-    p.add_argument("--gains", default="paper", help="'paper' or a TOML gains file")
+    p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
     p.add_argument("--set-point", type=float, default=1.0, help="link-angle set point, rad")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_analyze)

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import path_arg
 from .controllers import CONTROLLERS, ControllerSpec, paper_preset
 from .disturbances import Disturbance
 from .errors import ConfigError
@@ -79,10 +80,14 @@ class ReproduceOptions:
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
             raise ConfigError(f"--seed must be an integer in [0, 2**63 - 1], got {self.seed!r}")
+        from .tuning.objective import MAX_BUDGET
+
         for name in ("budget", "eval_seeds"):
             v = getattr(self, name)
             if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
                 raise ConfigError(f"{name} must be a positive integer, got {v!r}")
+            if v is not None and v > MAX_BUDGET:
+                raise ConfigError(f"{name} must be at most {MAX_BUDGET}, got {v}")
         if self.tuning_disturbance not in ("none", "uniform"):
             raise ConfigError("tuning disturbance must be 'none' or 'uniform'")
 
@@ -472,7 +477,7 @@ _TUNED_ROWS: tuple[tuple[str, Callable[[dict[str, Any]], Any]], ...] = (
 
 def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``flexjoint reproduce``."""
-    p.add_argument("--output", default="flexjoint-results", help="output directory")
+    p.add_argument("--output", type=path_arg, default="flexjoint-results", help="output directory")
     p.add_argument("--quick", action="store_true", help="small budgets (smoke test, < 60 s)")
     p.add_argument("--seed", type=int, default=0, help="master seed, 0 … 2**63-1")
     p.add_argument("--budget", type=int, default=None, help="episodes per tuning stage (default 150)")

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from .._validate import path_arg
 from ..errors import ConfigError, FlexjointError
 
 __all__ = ["add_tune_arguments", "main", "run_tune"]
@@ -33,7 +34,7 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
 
     p = parser
     p.add_argument("--controller", required=True, choices=CONTROLLERS, help="controller to tune")
-    p.add_argument("--study", required=True, metavar="PATH",
+    p.add_argument("--study", type=path_arg, required=True, metavar="PATH",
                    help="SQLite study file; an existing study there is resumed")
     p.add_argument("--budget", type=int, default=150, help="episodes in total (default 150)")
     p.add_argument("--seed", type=int, default=0, help="study seed, 0 … 2**63-1 (default 0)")
@@ -53,12 +54,12 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="fresh disturbance seeds per episode, or common random numbers")
     p.add_argument("--penalty", type=float, default=None,
                    help="cost told for a diverged episode, rad (default 50 × control steps)")
-    p.add_argument("--space", default=None, metavar="FILE.toml",
+    p.add_argument("--space", type=path_arg, default=None, metavar="FILE.toml",
                    help="search-space file: [bounds] name = [lo, hi], [fixed] name = value")
-    p.add_argument("--fix-gains", default=None, metavar="paper|FILE.toml",
+    p.add_argument("--fix-gains", type=path_arg, default=None, metavar="paper|FILE.toml",
                    help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper)")
-    p.add_argument("--export", default=None, metavar="CSV", help="write every episode to a CSV file")
-    p.add_argument("--gains-out", default=None, metavar="FILE.toml",
+    p.add_argument("--export", type=path_arg, default=None, metavar="CSV", help="write every episode to a CSV file")
+    p.add_argument("--gains-out", type=path_arg, default=None, metavar="FILE.toml",
                    help="write the best gains in the --gains TOML format")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")

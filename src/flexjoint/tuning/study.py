@@ -60,11 +60,20 @@ from threadpoolctl import threadpool_limits
 
 from ..controllers import ControllerSpec
 from ..disturbances import Disturbance
-from ..errors import ConfigError, ParameterError, StudyError
+from ..errors import ConfigError, StudyError
 from ..plant import PlantParams
 from ..references import Reference
 from ..simulate import SimConfig
-from .objective import NOISE_MODES, Objective, check_study_seed, episode_seeds, tuner_seed
+from .objective import (
+    MAX_BUDGET,
+    MAX_REPEATS,
+    NOISE_MODES,
+    Objective,
+    check_count,
+    check_study_seed,
+    episode_seeds,
+    tuner_seed,
+)
 from .space import SearchSpace
 from .tuners import DEFAULT_TUNER, Tuner, make_tuner
 
@@ -698,10 +707,8 @@ class Study:
         if not isinstance(space, SearchSpace):
             raise ConfigError(f"a study needs a SearchSpace, got {type(space).__name__}")
         self.seed = check_study_seed(seed)
-        if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
-            raise ParameterError(f"budget must be a positive integer, got {budget!r}")
-        if isinstance(repeats, bool) or not isinstance(repeats, (int, np.integer)) or repeats < 1:
-            raise ParameterError(f"repeats must be a positive integer, got {repeats!r}")
+        budget = check_count("budget", budget, MAX_BUDGET)
+        repeats = check_count("repeats", repeats, MAX_REPEATS)
         if noise not in NOISE_MODES:
             raise ConfigError(f"unknown noise mode {noise!r}; choose one of {', '.join(NOISE_MODES)}")
         self.space = space
