@@ -7,7 +7,9 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from .errors import ConfigError, ParameterError
+import numpy as np
+
+from .errors import ConfigError, FlexjointError, ParameterError
 
 
 def as_real(name: str, value: Any) -> float:
@@ -51,6 +53,17 @@ def check_keys(where: str, data: Mapping[str, Any], allowed: Iterable[str]) -> N
             f"unknown key(s) {', '.join(map(repr, unknown))} in {where}; "
             f"allowed: {', '.join(sorted(allowed_set))}"
         )
+
+
+def check_count(
+    name: str, value: Any, maximum: int, error: type[FlexjointError] = ParameterError
+) -> int:
+    """Return ``value`` as an int in ``[1, maximum]`` or raise ``error``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise error(f"{name} must be a positive integer, got {value!r}")
+    if value > maximum:
+        raise error(f"{name} must be at most {maximum}, got {value}")
+    return int(value)
 
 
 def path_arg(value: str) -> str:

@@ -53,6 +53,12 @@ GAIN_FIELDS: tuple[str, ...] = (
 )
 N_GAINS = len(GAIN_FIELDS)
 
+
+def _flr_keys(flr: str) -> tuple[str, str, str, str]:
+    """Flat names of one regulator's bounds (``flr1`` -> ``flr1_kp_l``, …, ``flr1_kd_u``)."""
+    return (f"{flr}_kp_l", f"{flr}_kp_u", f"{flr}_kd_l", f"{flr}_kd_u")
+
+
 #: Which fuzzy regulators each controller uses: name -> (FLR1, FLR2).
 USES_FLR: dict[str, tuple[bool, bool]] = {
     "single-pd": (False, False),
@@ -182,6 +188,20 @@ class ControllerSpec:
         flr1, flr2 = USES_FLR[name]
         return ("kp1", "kd1", "kp2", "kd2") + (("flr1",) if flr1 else ()) + (("flr2",) if flr2 else ())
 
+    @staticmethod
+    def flat_fields(name: str) -> tuple[str, ...]:
+        """The :data:`GAIN_FIELDS` names a controller uses, in :data:`GAIN_FIELDS` order.
+
+        Examples
+        --------
+        >>> ControllerSpec.flat_fields("fuzzy-pd")
+        ('kp1', 'kd1', 'kp2', 'kd2', 'flr1_kp_l', 'flr1_kp_u', 'flr1_kd_l', 'flr1_kd_u')
+        """
+        need: set[str] = set()
+        for f in ControllerSpec.required_fields(name):
+            need.update(_flr_keys(f) if f.startswith("flr") else (f,))
+        return tuple(n for n in GAIN_FIELDS if n in need)
+
     @property
     def mode(self) -> int:
         """Kernel mode number."""
@@ -222,7 +242,7 @@ class ControllerSpec:
         check_keys("gain names", flat, GAIN_FIELDS)
         kwargs: dict[str, Any] = {f: flat[f] for f in ("kp1", "kd1", "kp2", "kd2", "kp", "kd") if f in flat}
         for f in ("flr1", "flr2"):
-            keys = [f"{f}_kp_l", f"{f}_kp_u", f"{f}_kd_l", f"{f}_kd_u"]
+            keys = _flr_keys(f)
             present = [k in flat for k in keys]
             if all(present):
                 kwargs[f] = FLRBounds(kp=(flat[keys[0]], flat[keys[1]]), kd=(flat[keys[2]], flat[keys[3]]))

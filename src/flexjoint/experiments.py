@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import path_arg
+from ._validate import check_count, path_arg
 from .controllers import CONTROLLERS, ControllerSpec, paper_preset
 from .disturbances import Disturbance
 from .errors import ConfigError
@@ -84,10 +84,8 @@ class ReproduceOptions:
 
         for name in ("budget", "eval_seeds"):
             v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
-                raise ConfigError(f"{name} must be a positive integer, got {v!r}")
-            if v is not None and v > MAX_BUDGET:
-                raise ConfigError(f"{name} must be at most {MAX_BUDGET}, got {v}")
+            if v is not None:
+                check_count(name, v, MAX_BUDGET, ConfigError)
         if self.tuning_disturbance not in ("none", "uniform"):
             raise ConfigError("tuning disturbance must be 'none' or 'uniform'")
 

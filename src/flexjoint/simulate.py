@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._validate import as_real, positive
 from .controllers import (
     CONTROLLERS,
+    GAIN_FIELDS,
     N_GAINS,
     ControllerSpec,
     controller_mode,
@@ -346,8 +347,8 @@ class BatchResult:
         nc = int(self.n_control_done[b])
         cfg = self.config
         name = self.controllers[b]
-        flat = dict(zip(_GAIN_NAMES, self.gains[b].tolist(), strict=True))
-        need = _flat_keys_for(name)
+        flat = dict(zip(GAIN_FIELDS, self.gains[b].tolist(), strict=True))
+        need = ControllerSpec.flat_fields(name)
         spec = ControllerSpec.from_flat(name, {k: flat[k] for k in need})
         sig = {c: self.signals[b, :nc, i].copy() for i, c in enumerate(CONTROL_SIGNALS)}
         t: NDArray[np.float64] = np.arange(ns, dtype=np.float64) * cfg.dt
@@ -371,18 +372,6 @@ class BatchResult:
             disturbance_values=self.disturbance_values[b, : ns - 1].copy(), metrics=metrics,
         )
 
-
-from .controllers import GAIN_FIELDS as _GAIN_NAMES  # noqa: E402
-
-
-def _flat_keys_for(name: str) -> list[str]:
-    keys: list[str] = []
-    for f in ControllerSpec.required_fields(name):
-        if f.startswith("flr"):
-            keys += [f"{f}_kp_l", f"{f}_kp_u", f"{f}_kd_l", f"{f}_kd_u"]
-        else:
-            keys.append(f)
-    return keys
 
 
 def simulate_batch(

@@ -57,7 +57,6 @@ __all__ = [
     "NOISE_MODES",
     "EpisodeOutcome",
     "Objective",
-    "check_count",
     "check_study_seed",
     "episode_seeds",
     "tuner_seed",
@@ -75,15 +74,6 @@ NOISE_MODES: tuple[str, ...] = ("fresh", "common")
 #: ``--budget 1e20`` with a clear message instead of an overflow deep in SQLite or NumPy.
 MAX_BUDGET = 10**7
 MAX_REPEATS = 10**4
-
-
-def check_count(name: str, value: Any, maximum: int) -> int:
-    """Return ``value`` as an int in ``[1, maximum]`` or raise :class:`ParameterError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ParameterError(f"{name} must be a positive integer, got {value!r}")
-    if value > maximum:
-        raise ParameterError(f"{name} must be at most {maximum}, got {value}")
-    return int(value)
 
 
 def check_study_seed(seed: Any) -> int:

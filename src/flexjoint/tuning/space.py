@@ -86,14 +86,7 @@ def controller_parameters(controller: str) -> tuple[str, ...]:
     >>> controller_parameters("fuzzy-pd")
     ('kp1', 'kd1', 'kp2', 'kd2', 'flr1_kp_l', 'flr1_kp_u', 'flr1_kd_l', 'flr1_kd_u')
     """
-    controller_mode(controller)
-    need: list[str] = []
-    for f in ControllerSpec.required_fields(controller):
-        if f.startswith("flr"):
-            need += [f"{f}_kp_l", f"{f}_kp_u", f"{f}_kd_l", f"{f}_kd_u"]
-        else:
-            need.append(f)
-    return tuple(n for n in GAIN_FIELDS if n in need)
+    return ControllerSpec.flat_fields(controller)
 
 
 def _ordered(names: Sequence[str] | Mapping[str, Any]) -> list[str]:

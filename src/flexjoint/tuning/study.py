@@ -58,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
+from .._validate import check_count
 from ..controllers import ControllerSpec
 from ..disturbances import Disturbance
 from ..errors import ConfigError, StudyError
@@ -69,7 +70,6 @@ from .objective import (
     MAX_REPEATS,
     NOISE_MODES,
     Objective,
-    check_count,
     check_study_seed,
     episode_seeds,
     tuner_seed,
