@@ -36,6 +36,7 @@ from flexjoint.analysis._symbolic import (
     error_jacobians,
     symbolic_model,
 )
+from flexjoint.analysis.report import ASSUMPTION_NOTE
 from flexjoint.controllers import (
     CONTROLLERS,
     GAIN_FIELDS,
@@ -497,7 +498,8 @@ def test_region_of_attraction(tmp_path) -> None:
 def test_analyze_report_and_json(name: str) -> None:
     rep = analyze(paper_preset(name))
     js = analyze_to_json(rep)
-    assert tuple(js) == JSON_KEYS
+    assert tuple(js)[: len(JSON_KEYS)] == JSON_KEYS  # the contract's keys, then extras
+    assert set(js) - set(JSON_KEYS) == set(EXTRA_JSON_KEYS)
     text = json.dumps(js, allow_nan=False)
     back = json.loads(text)
     assert back["tf_den"][0] == 1.0
@@ -516,6 +518,59 @@ def test_analyze_report_and_json(name: str) -> None:
         np.testing.assert_allclose(sorted(p[0] for p in js["paper_jacobian_eigs_fuzzy_worst"]),
                                    [-14.3933333333, -14.3933333333, -3.476, -3.476])
         assert "e3' = e4" in summary
+        assert js["violated_assumption"] == ASSUMPTION_NOTE
+        # the consequence in numbers: the true e3' row couples the link errors in
+        assert js["true_e3_row"][3] == 1.0 and any(abs(v) > 1e-3 for v in js["true_e3_row"][:2])
+        assert js["true_error_jacobian_eigs"] != js["paper_jacobian_eigs"]
+        zoh = np.array([complex(*z) for z in js["continuous_equivalent_zoh"]])
+        np.testing.assert_allclose(np.sort_complex(np.exp(zoh * 0.05)),
+                                   np.sort_complex(rep.zoh.eigs), atol=1e-12)
+        assert set(js["theorem1_conditions_fuzzy_worst"]) == set(THEOREM1_NAMES)
+
+
+EXTRA_JSON_KEYS = (
+    "controller", "set_point", "L", "theorem1_conditions_fuzzy_worst", "violated_assumption",
+    "true_e3_row", "true_error_jacobian_eigs", "continuous_equivalent_zoh",
+    "continuous_equivalent_euler", "locally_stable", "notes",
+)
+
+
+def test_analyze_command_json_equals_the_api(capsys, tmp_path) -> None:
+    """``flexjoint analyze --json`` with --gains/--plant/--set-point/--bounds is analyze()."""
+    from flexjoint import PlantParams, load_gains
+    from flexjoint.cli import main
+
+    gains = tmp_path / "g.toml"
+    gains.write_text(paper_preset("fuzzy-fuzzy").to_toml(), encoding="utf-8")
+    plant = tmp_path / "p.toml"
+    plant.write_text("I_m = 0.35\nk = 90.0\n", encoding="utf-8")
+    argv = ["analyze", "--controller", "fuzzy-fuzzy", "--gains", str(gains), "--plant", str(plant),
+            "--set-point", "0.5", "--bounds", "0.1", "0", "0.2", "0", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    rep = analyze(load_gains(gains, "fuzzy-fuzzy"), plant=PlantParams(I_m=0.35, k=90.0),
+                  set_point=0.5, L=(0.1, 0.0, 0.2, 0.0))
+    assert out == json.loads(json.dumps(analyze_to_json(rep)))
+    assert out["L"] == [0.1, 0.0, 0.2, 0.0] and out["set_point"] == 0.5
+    default = analyze(paper_preset("fuzzy-fuzzy"))
+    assert out["spectral_radius_euler"] != default.spectral_radius_euler  # the plant file counted
+    # Theorem 1 bounds enter the conditions: large L breaks them
+    assert main(["analyze", "--bounds", "1e3", "1e3", "1e3", "1e3", "--json"]) == 0
+    big = json.loads(capsys.readouterr().out)
+    assert not all(big["theorem1_conditions"].values())
+    assert all(json.loads(json.dumps(analyze_to_json(default)))["theorem1_conditions"].values())
+
+
+def test_analyze_command_text_form(capsys) -> None:
+    from flexjoint.cli import main
+
+    assert main(["analyze", "--controller", "pd-pd"]) == 0
+    text = capsys.readouterr().out
+    rep = analyze(paper_preset("pd-pd"))
+    assert text.strip() == rep.summary().strip()
+    for needle in ("Transfer function", "Theorem 1", "Violated assumption", "spectral radius",
+                   f"{rep.spectral_radius_euler:.6f}"):
+        assert needle in text
 
 
 def test_analyze_validation() -> None:

@@ -392,6 +392,46 @@ def test_rk4_converges_fourth_order_to_solve_ivp(ivp_truth):
     assert 10.0 <= errs[0] / errs[1] <= 22.0, errs
 
 
+def test_exact_integrator_is_the_sampled_data_loop_of_solve_ivp(ivp_truth):
+    """``exact`` = the zero-order-hold loop integrated to tolerance, whatever dt is."""
+    duration, truth = ivp_truth
+    for dt in (0.005, 0.05):  # without disturbance dt only sets the output grid
+        assert _kernel_error(truth, duration, dt, "exact") < 1e-8
+    assert _kernel_error(truth, duration, 0.005, "rk4") > 10 * _kernel_error(truth, duration, 0.005, "exact")
+
+
+def test_exact_integrator_holds_each_disturbance_sample_over_its_step():
+    from scipy.integrate import solve_ivp
+
+    p = PlantParams().to_dict()
+    spec = paper_preset("fuzzy-fuzzy")
+    cfg = SimConfig(duration=1.0, integrator="exact")
+    traj = simulate(spec, config=cfg, disturbance="uniform", seed=7)
+    d = np.random.default_rng(7).uniform(-10.0, 10.0, size=(200, 2))
+    x = np.zeros(4)
+    for n in range(20):
+        u = control(x, *ref_step(n * 0.05), spec).u
+        for j in range(10):
+            d1, d2 = d[10 * n + j]
+            sol = solve_ivp(lambda _t, y, u=u, d1=d1, d2=d2: ref_rhs(y, u, d1, d2, p),
+                            (0.0, 0.005), x, method="DOP853", rtol=1e-12, atol=1e-13)
+            x = sol.y[:, -1]
+    np.testing.assert_allclose(traj.states[-1], x, rtol=0, atol=1e-8)
+    assert np.max(np.abs(simulate(spec, config=SimConfig(duration=1.0, integrator="exact")).states[-1] - x)) > 1e-4
+
+
+def test_exact_integrator_conserves_the_free_oscillation_energy():
+    _traj, energy, momentum, _z = _free_oscillation("exact")
+    np.testing.assert_allclose(energy, energy[0], rtol=1e-8)
+    assert np.max(np.abs(momentum)) < 1e-9
+
+
+def test_exact_integrator_reports_divergence():
+    huge = ControllerSpec("pd-pd", kp1=1e6, kd1=0.0, kp2=1e6, kd2=0.0)
+    traj = simulate(huge, config=SimConfig(integrator="exact", duration=1.0))
+    assert traj.diverged and traj.cost == math.inf
+
+
 # ---- exact energy growth of forward Euler (mu = 0, g = 0, u = 0) ----------------------
 
 def _free_oscillation(integrator: str, dt: float = 0.005):

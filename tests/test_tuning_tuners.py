@@ -125,6 +125,44 @@ def test_paper_tuner_equals_bayes_opt_maximize():
     assert [-c for _, c in mine] == [r["target"] for r in opt.res]
 
 
+def test_lean_gp_gives_the_stock_gp_numbers_on_the_8d_flr_space():
+    """The validation-free GP predict changes no bit of a study (8-D, 7 suggestions)."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    from flexjoint import paper_preset
+    from flexjoint.tuning._leangp import LeanGPR
+
+    space = flr_space("fuzzy-fuzzy", paper_preset("pd-pd"))
+    obj = Objective(space)
+    lean = make_tuner("paper", space, tuner_seed(5), 12)
+    stock = make_tuner("paper", space, tuner_seed(5), 12)
+    assert isinstance(lean.optimizer._gp, LeanGPR)  # type: ignore[attr-defined]
+    stock.optimizer._gp = GaussianProcessRegressor(  # type: ignore[attr-defined]
+        **stock.optimizer._gp.get_params(deep=False))  # type: ignore[attr-defined]
+    assert _drive(lean, obj, 12) == _drive(stock, obj, 12)
+
+
+def test_lean_gp_predict_equals_sklearn_and_falls_back():
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import Matern
+
+    from flexjoint.tuning._leangp import LeanGPR
+
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(size=(30, 3)), rng.normal(size=30)
+    kw: dict[str, Any] = {"kernel": Matern(nu=2.5), "alpha": 1e-6, "normalize_y": True, "random_state": 1}
+    ref, lean = GaussianProcessRegressor(**kw).fit(x, y), LeanGPR(**kw).fit(x, y)
+    q = rng.uniform(size=(50, 3))
+    for a, b in zip(ref.predict(q, return_std=True), lean.predict(q, return_std=True), strict=True):
+        assert np.array_equal(a, b)
+    # anything validation would change goes to scikit-learn: lists, other dtypes, no std
+    assert np.array_equal(lean.predict(q.tolist(), return_std=True)[1], ref.predict(q, return_std=True)[1])
+    assert np.array_equal(lean.predict(q.astype(np.float32)), ref.predict(q.astype(np.float32)))
+    assert np.array_equal(lean.predict(q, return_cov=True)[1], ref.predict(q, return_cov=True)[1])
+    with pytest.raises(ValueError):
+        lean.predict([[1.0, 2.0]], return_std=True)  # wrong width: scikit-learn says so
+
+
 def test_paper_tuner_first_points_are_random_samples():
     t = make_tuner("paper", SPACE, 11, 10)
     rs = np.random.RandomState(11)

@@ -18,7 +18,7 @@ from .controllers import (
 )
 from .disturbances import Disturbance
 from .errors import ConfigError, FlexjointError, ParameterError, StudyError
-from .plant import PlantParams, dynamics
+from .plant import PlantParams, dynamics, load_plant
 from .references import Reference
 from .simulate import BatchResult, SimConfig, Trajectory, simulate, simulate_batch
 
@@ -44,6 +44,7 @@ __all__ = [
     "control",
     "dynamics",
     "load_gains",
+    "load_plant",
     "paper_preset",
     "simulate",
     "simulate_batch",

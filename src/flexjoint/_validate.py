@@ -75,3 +75,46 @@ def path_arg(value: str) -> str:
     if not value.strip():
         raise argparse.ArgumentTypeError("needs a non-empty path")
     return value
+
+
+def read_toml_file(source: Any, what: str, hint: str = "give a .toml path") -> dict[str, Any]:
+    """Parse a TOML file as data (``tomllib``: no code runs); errors name ``what`` and the file.
+
+    Parameters
+    ----------
+    source : str or os.PathLike
+        The file.
+    what : str
+        What the file holds, for messages (``"gains file"``, ``"plant file"``).
+    hint : str
+        The fix suggested when the file does not exist.
+
+    Raises
+    ------
+    ConfigError
+        If the path is invalid, a directory, missing, unreadable, not UTF-8 or not TOML.
+    """
+    from pathlib import Path
+
+    import tomllib
+
+    path = Path(source)
+    try:
+        is_dir = path.is_dir()
+    except (OSError, ValueError) as exc:  # e.g. an embedded NUL byte
+        raise ConfigError(f"invalid {what} path {str(path)!r}: {exc}") from None
+    if is_dir:
+        raise ConfigError(f"{what} {str(path)!r} is a directory; give a .toml file")
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{what} {str(path)!r} not found; {hint}") from None
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(f"cannot read {what} {str(path)!r}: {reason}") from None
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {str(path)!r} is not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{what} {str(path)!r} is not valid TOML: {exc}") from None

@@ -82,6 +82,8 @@ def _add_simulate(sub: Any) -> None:
     p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.")
     p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS)
     p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
+    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
+                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--reference", default="step", choices=REFERENCES)
     p.add_argument("--disturbance", default="none", choices=DISTURBANCES)
     p.add_argument("--amplitude", type=float, default=None,
@@ -103,16 +105,18 @@ def _add_simulate(sub: Any) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     from .controllers import load_gains
     from .disturbances import Disturbance
+    from .plant import load_plant
     from .simulate import SimConfig, simulate
 
     spec = load_gains(args.gains, args.controller)
+    plant = load_plant(args.plant)
     kwargs: dict[str, Any] = {"kind": args.disturbance, "redraw": args.redraw}
     if args.amplitude is not None:
         kwargs["amplitude"] = args.amplitude
     dist = Disturbance(**kwargs)
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
-    traj = simulate(spec, reference=args.reference, disturbance=dist, seed=args.seed,
+    traj = simulate(spec, plant=plant, reference=args.reference, disturbance=dist, seed=args.seed,
                     x0=args.x0, config=cfg)
     out = prepare_output_dir(args.output, SIMULATE_FILES) if args.output else None
     m = traj.metrics.to_dict()
@@ -156,7 +160,12 @@ def _add_analyze(sub: Any) -> None:
                        description="Transfer function, paper Jacobian, true sampled-data loop.")
     p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS)
     p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
+    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
+                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--set-point", type=float, default=1.0, help="link-angle set point, rad")
+    p.add_argument("--bounds", type=float, nargs=4, default=(0.0, 0.0, 0.0, 0.0),
+                   metavar=("L11", "L12", "L21", "L22"),
+                   help="Theorem 1's disturbance Lipschitz bounds (default 0 0 0 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_analyze)
 
@@ -165,9 +174,13 @@ def _run_analyze(args: argparse.Namespace) -> int:
     from ._validate import as_real
     from .analysis import analyze, analyze_to_json
     from .controllers import load_gains
+    from .plant import load_plant
 
     spec = load_gains(args.gains, args.controller)
-    report = analyze(spec, set_point=as_real("--set-point", args.set_point))
+    plant = load_plant(args.plant)
+    report = analyze(spec, plant=plant, set_point=as_real("--set-point", args.set_point),
+                     L=[as_real(f"--bounds {name}", v)
+                        for name, v in zip(("L11", "L12", "L21", "L22"), args.bounds, strict=True)])
     if args.json:
         print(strict_json(analyze_to_json(report)))
     else:

@@ -22,7 +22,7 @@ import numpy as np
 import tomllib
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_real, check_keys
+from ._validate import as_real, check_keys, read_toml_file
 from .errors import ConfigError
 from .fuzzy import DE_DOMAIN, E_DOMAIN, flr_scalar
 from .plant import PlantParams
@@ -295,25 +295,7 @@ def load_gains(source: str | Path, name: str) -> ControllerSpec:
     if str(source) == "paper":
         return paper_preset(name)
     path = Path(source)
-    try:
-        is_dir = path.is_dir()
-    except (OSError, ValueError) as exc:  # e.g. an embedded NUL byte
-        raise ConfigError(f"invalid gains file path {str(path)!r}: {exc}") from None
-    if is_dir:
-        raise ConfigError(f"gains file {str(path)!r} is a directory; give a .toml file")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"gains file {str(path)!r} not found; give 'paper' or a .toml path") from None
-    except (OSError, ValueError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(f"cannot read gains file {str(path)!r}: {reason}") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"gains file {str(path)!r} is not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"gains file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml_file(path, "gains file", "give 'paper' or a .toml path")
     try:
         return ControllerSpec.from_mapping(name, data, where=f"gains file {str(path)!r}")
     except ConfigError:

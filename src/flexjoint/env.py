@@ -177,7 +177,7 @@ class FlexibleJointEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     | ``disturbance`` | ``"none"``, ``"uniform"``, ... , ``Disturbance`` or mapping | ``"none"`` |
     | ``plant`` | ``PlantParams`` or mapping of its fields | the paper's values |
     | ``x0`` | initial state, 4 floats (rad, rad/s, rad, rad/s) | ``[0, 0, 0, 0]`` |
-    | ``integrator`` | ``"euler"`` (the paper's) or ``"rk4"``, per ``dt`` step | ``"euler"`` |
+    | ``integrator`` | ``"euler"`` (the paper's), ``"rk4"`` or ``"exact"`` (ZOH), per ``dt`` step | ``"euler"`` |
     | ``u_max`` | torque (N·m) of the action ``a = 1``, > 0 | 256.0 |
     | ``divergence_penalty`` | extra cost (rad) of the diverging step, >= 0 | 1e4 |
     | ``render_mode`` | ``None`` or ``"rgb_array"`` (400×400 frame, matplotlib) | ``None`` |

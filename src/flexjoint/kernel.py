@@ -4,7 +4,8 @@ One episode: ``n_control`` control steps of ``steps_per_control`` integration st
 of size ``dt``. At ``t_n = n Tc`` the cost sample ``|e1(t_n)|`` is taken, the control
 law runs on ``x(t_n)`` and the reference at ``t_n``, and its torque is held (ZOH) for
 the next ``steps_per_control`` steps. Forward Euler updates every component from the
-old state: ``x[j+1] = x[j] + dt f(x[j], u, d[j])``; RK4 is offered as an option.
+old state: ``x[j+1] = x[j] + dt f(x[j], u, d[j])``; RK4 and the exact zero-order-hold
+response (adaptive Dormand–Prince over each ``dt``, ``exact``) are offered as options.
 
 An episode stops at the first integration step whose state is non-finite or exceeds
 ``limit`` in magnitude; it is then marked diverged with cost ``+inf``.
@@ -31,15 +32,88 @@ from .controllers import control_law
 from .plant import plant_rhs
 from .references import reference_value
 
-__all__ = ["INTEGRATORS", "N_CONTROL_SIGNALS", "integrate", "run_batch", "run_batch_serial"]
+__all__ = ["EXACT_ATOL", "EXACT_RTOL", "INTEGRATORS", "N_CONTROL_SIGNALS", "integrate", "run_batch", "run_batch_serial"]
 
-#: Integrators, in kernel order.
-INTEGRATORS: tuple[str, ...] = ("euler", "rk4")
+#: Integrators, in kernel order: the paper's forward Euler, classical RK4 over each ``dt``,
+#: and ``exact``, the exact zero-order-hold response (each ``dt`` interval, with ``u`` and
+#: ``d`` held, integrated by adaptive Dormand–Prince 5(4) to :data:`EXACT_RTOL`).
+INTEGRATORS: tuple[str, ...] = ("euler", "rk4", "exact")
+#: Relative and absolute local tolerances of the ``exact`` integrator.
+EXACT_RTOL = 1e-10
+EXACT_ATOL = 1e-12
+#: Sub-steps the ``exact`` integrator may take in one ``dt`` before it reports divergence.
+EXACT_MAX_SUBSTEPS = 100_000
 #: Columns of the per-control-step record: x1d, x1d_dot, e1, x3d, u, dkp1, dkd1, dkp2, dkd2.
 CONTROL_SIGNALS: tuple[str, ...] = (
     "x1d", "x1d_dot", "e1", "x3d", "u", "dkp1", "dkd1", "dkp2", "dkd2",
 )
 N_CONTROL_SIGNALS = len(CONTROL_SIGNALS)
+
+
+# Dormand–Prince 5(4) tableau (Dormand & Prince 1980; Hairer, Nørsett & Wanner, Table 5.2).
+_DP_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656, 0.0],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+])
+#: Fifth-order weights (the last row of ``_DP_A``) minus the embedded fourth-order ones.
+_DP_E = np.array([
+    35 / 384 - 5179 / 57600, 0.0, 500 / 1113 - 7571 / 16695, 125 / 192 - 393 / 640,
+    -2187 / 6784 + 92097 / 339200, 11 / 84 - 187 / 2100, -1 / 40,
+])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _exact_step(
+    x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
+    p: NDArray[np.float64], dt: float,
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    """The plant's response over ``dt`` with ``u, d`` held: adaptive Dormand–Prince 5(4).
+
+    Local error per sub-step below ``EXACT_ATOL + EXACT_RTOL |x_i|`` (RMS norm), step
+    size control ``h ← h · clip(0.9 err^(-1/5), 0.2, 5)``; the last sub-step ends exactly
+    at ``dt``. Returns NaN (which the caller reports as divergence) if the error is not
+    finite or more than ``EXACT_MAX_SUBSTEPS`` sub-steps would be needed.
+    """
+    y = np.array([x1, x2, x3, x4])
+    z = np.empty(4)
+    k = np.empty((7, 4))
+    t = 0.0
+    h = dt
+    for _ in range(EXACT_MAX_SUBSTEPS):
+        last = t + h >= dt * (1.0 - 1e-12)
+        if last:
+            h = dt - t
+        k[0, 0], k[0, 1], k[0, 2], k[0, 3] = plant_rhs(y[0], y[1], y[2], y[3], u, d1, d2, p)
+        for s in range(1, 7):
+            for i in range(4):
+                acc = 0.0
+                for r in range(s):
+                    acc += _DP_A[s, r] * k[r, i]
+                z[i] = y[i] + h * acc
+            k[s, 0], k[s, 1], k[s, 2], k[s, 3] = plant_rhs(z[0], z[1], z[2], z[3], u, d1, d2, p)
+        err = 0.0
+        for i in range(4):
+            e = 0.0
+            for r in range(7):
+                e += _DP_E[r] * k[r, i]
+            scale = EXACT_ATOL + EXACT_RTOL * max(abs(y[i]), abs(z[i]))
+            err += (h * e / scale) ** 2
+        err = math.sqrt(err / 4.0)
+        if not math.isfinite(err):
+            break
+        if err <= 1.0:
+            y[0], y[1], y[2], y[3] = z[0], z[1], z[2], z[3]  # stage 7 is the 5th-order solution
+            t += h
+            if last:
+                return y[0], y[1], y[2], y[3]
+        fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** -0.2))
+        h *= min(fac, 1.0) if err > 1.0 else fac
+    return math.nan, math.nan, math.nan, math.nan
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -48,6 +122,8 @@ def _step(
     p: NDArray[np.float64], dt: float, integrator: int,
 ) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
     """One integration step of size ``dt`` with ``u, d`` held."""
+    if integrator == 2:
+        return _exact_step(x1, x2, x3, x4, u, d1, d2, p, dt)
     f1, f2, f3, f4 = plant_rhs(x1, x2, x3, x4, u, d1, d2, p)
     if integrator == 0:
         return x1 + dt * f1, x2 + dt * f2, x3 + dt * f3, x4 + dt * f4

@@ -14,15 +14,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import check_keys, positive
+from ._validate import check_keys, positive, read_toml_file
+from .errors import ConfigError, ParameterError
 
-__all__ = ["PLANT_FIELDS", "PlantParams", "dynamics", "plant_rhs"]
+__all__ = ["PLANT_FIELDS", "PlantParams", "dynamics", "load_plant", "plant_rhs"]
 
 #: Order of the plant parameters in the packed array used by the kernel.
 PLANT_FIELDS: tuple[str, ...] = ("g", "m", "l", "I_l", "I_m", "k", "mu")
@@ -95,10 +97,40 @@ class PlantParams:
         check_keys(where, data, PLANT_FIELDS)
         return cls(**dict(data))
 
+    def to_toml(self) -> str:
+        """The parameters as a TOML table body, the format :func:`load_plant` reads."""
+        return "".join(f"{name} = {getattr(self, name)!r}\n" for name in PLANT_FIELDS)
+
     def replace(self, **changes: float) -> PlantParams:
         """Return a copy with some parameters changed (validated)."""
         check_keys("PlantParams.replace", changes, PLANT_FIELDS)
         return PlantParams(**{**self.to_dict(), **changes})
+
+
+def load_plant(source: str | Path) -> PlantParams:
+    """Read plant parameters from ``"paper"`` (the defaults) or a TOML file.
+
+    The file holds any of :data:`PLANT_FIELDS` as numbers (``I_m = 0.3``); missing keys
+    take the paper's values.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, unreadable, not valid TOML or holds unknown keys.
+    ParameterError
+        If a value is not a number, not finite, or not physical (see :class:`PlantParams`).
+    """
+    if str(source) == "paper":
+        return PlantParams()
+    path = Path(source)
+    data = read_toml_file(path, "plant file", "give 'paper' or a .toml path")
+    where = f"plant file {str(path)!r}"
+    try:
+        return PlantParams.from_mapping(data, where=where)
+    except ConfigError:
+        raise
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")

@@ -69,8 +69,12 @@ class SimConfig:
         Control period ``Tc``, s; must be a whole number of ``dt``. Default 0.05.
     duration : float
         Episode length, s; must be a whole number of ``Tc``. Default 10.
-    integrator : {"euler", "rk4"}
-        Forward Euler (the paper's) or classical RK4 over each ``dt``.
+    integrator : {"euler", "rk4", "exact"}
+        Forward Euler (the paper's), classical RK4 over each ``dt``, or ``exact``: the
+        exact zero-order-hold response, each ``dt`` interval (torque and disturbance
+        held) integrated by adaptive Dormand–Prince 5(4) to a local tolerance of
+        1e-10 relative, 1e-12 absolute. With ``exact``, ``dt`` only sets the output grid
+        and how often a ``uniform`` disturbance is redrawn.
     divergence_limit : float
         An episode stops as diverged when any ``|x_i|`` exceeds this. Default 1e6.
     e_domain, de_domain : (float, float)
@@ -114,6 +118,15 @@ class SimConfig:
             if not lo < hi:
                 raise ParameterError(f"{name} must have lower < upper, got {(lo, hi)}")
             object.__setattr__(self, name, (lo, hi))
+
+    @property
+    def discretization(self) -> str:
+        """The analysis' name for this integrator's control-period map.
+
+        ``euler`` and ``rk4`` map to themselves, ``exact`` to the exact zero-order hold
+        ``zoh`` (see :func:`flexjoint.analysis.discretize`).
+        """
+        return "zoh" if self.integrator == "exact" else self.integrator
 
     @property
     def steps_per_control(self) -> int:

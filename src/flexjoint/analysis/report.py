@@ -424,7 +424,13 @@ def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
     ``paper_jacobian_eigs_fuzzy_worst`` (``[re, im]`` pairs or ``null``),
     ``theorem1_conditions`` (name -> bool, or ``null`` for single-pd),
     ``closed_loop_eigs_continuous`` (pairs), ``spectral_radius_zoh``,
-    ``spectral_radius_euler`` (floats).
+    ``spectral_radius_euler`` (floats); then, beyond the contract:
+    ``controller``, ``set_point``, ``L`` (Theorem 1's ``L11, L12, L21, L22``),
+    ``theorem1_conditions_fuzzy_worst``, ``violated_assumption`` (the note on
+    ``e3' = e4``), ``true_e3_row`` (the true ``e3'`` row of the error Jacobian),
+    ``true_error_jacobian_eigs`` (its eigenvalues), ``continuous_equivalent_zoh`` and
+    ``continuous_equivalent_euler`` (``log(z)/Tc`` of each map), ``locally_stable``
+    (Euler spectral radius < 1) and ``notes``.
     """
     if not isinstance(report, StabilityReport):
         raise ConfigError(f"expected a StabilityReport, got {type(report).__name__}")
@@ -438,5 +444,17 @@ def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
         "closed_loop_eigs_continuous": jsonable(report.closed_loop_eigs_continuous),
         "spectral_radius_zoh": jsonable(report.spectral_radius_zoh),
         "spectral_radius_euler": jsonable(report.spectral_radius_euler),
+        "controller": report.controller,
+        "set_point": report.set_point,
+        "L": list(report.L),
+        "theorem1_conditions_fuzzy_worst": jsonable(
+            None if report.paper_fuzzy_worst is None else dict(report.paper_fuzzy_worst.theorem1)),
+        "violated_assumption": None if report.paper is None else ASSUMPTION_NOTE,
+        "true_e3_row": None if report.paper is None else jsonable(report.paper.true_matrix[2]),
+        "true_error_jacobian_eigs": None if report.paper is None else jsonable(report.paper.true_eigs),
+        "continuous_equivalent_zoh": jsonable(report.zoh.continuous_equivalent),
+        "continuous_equivalent_euler": jsonable(report.euler.continuous_equivalent),
+        "locally_stable": report.locally_stable,
+        "notes": list(report.notes),
     }
     return out

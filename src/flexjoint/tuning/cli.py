@@ -48,6 +48,8 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--redraw", default="euler", choices=("euler", "control"),
                    help="uniform disturbance: redraw every Euler step or every control step")
     p.add_argument("--reference", default="step", choices=REFERENCES, help="reference (default step)")
+    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
+                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
                    help="episodes averaged per parameter set (default 1)")
     p.add_argument("--noise", default="fresh", choices=NOISE_MODES,
@@ -83,6 +85,7 @@ def run_tune(args: argparse.Namespace) -> int:
     """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
     from ..controllers import load_gains
     from ..disturbances import Disturbance
+    from ..plant import load_plant
     from .space import STAGE1_GAINS, SearchSpace, default_space
     from .study import Study
 
@@ -94,6 +97,7 @@ def run_tune(args: argparse.Namespace) -> int:
             raise ConfigError("--fix-gains fixes kp1, kd1, kp2, kd2; single-pd has none of them")
         spec = load_gains(args.fix_gains, "pd-pd")
         space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
+    plant = load_plant(args.plant)
     dkw: dict[str, Any] = {"kind": args.disturbance, "redraw": args.redraw}
     if args.amplitude is not None:
         dkw["amplitude"] = args.amplitude
@@ -109,7 +113,7 @@ def run_tune(args: argparse.Namespace) -> int:
             raise ConfigError(f"{flag} {target!r}: directory {str(Path(target).parent)!r} does not exist")
     with Study(
         args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
-        disturbance=dist, reference=args.reference, repeats=args.repeats, noise=args.noise,
+        disturbance=dist, reference=args.reference, plant=plant, repeats=args.repeats, noise=args.noise,
         penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option),
     ) as study:
         result = study.run(progress=not args.no_progress)

@@ -295,7 +295,7 @@ class SafeBOTuner(Tuner):
         """Certify against this plant (PlantParams), SimConfig and set point (rad)."""
         ctx: dict[str, Any] = {"plant": plant, "set_point": float(set_point)}
         if config is not None:
-            ctx.update(method=config.integrator, control_period=config.control_period, dt=config.dt,
+            ctx.update(method=config.discretization, control_period=config.control_period, dt=config.dt,
                        e_domain=config.e_domain, de_domain=config.de_domain)
         self._context = ctx
 

@@ -432,11 +432,10 @@ def _stability(
         from ..analysis import is_stable_batch
     except ImportError:  # pragma: no cover - analysis is part of the package
         return None
-    method = "euler" if cfg.integrator == "euler" else cfg.integrator
     set_point = ref.amplitude if ref.kind == "step" else 1.0
     return np.asarray(
         is_stable_batch(
-            space.controller, gains, plant=plant, set_point=set_point, method=method,
+            space.controller, gains, plant=plant, set_point=set_point, method=cfg.discretization,
             control_period=cfg.control_period, dt=cfg.dt, e_domain=cfg.e_domain,
             de_domain=cfg.de_domain,
         ),

@@ -24,7 +24,11 @@ Built-in tuners (``--tuner NAME``):
     n_smart=10``), result clipped to the box; no exploration decay; one RandomState
     shared by random points, GP restarts and the acquisition search. The GP runs on one
     BLAS thread (``threadpoolctl``): 3–5× faster for these small matrices on a multi-core
-    machine and independent of the core count, so studies repeat bit for bit.
+    machine and independent of the core count, so studies repeat bit for bit. The GP
+    object is :class:`flexjoint.tuning._leangp.LeanGPR`, scikit-learn's regressor with
+    the per-call input validation of ``predict`` skipped (same operations, bit-identical
+    numbers, about 2× faster suggestions: the acquisition search calls ``predict``
+    thousands of times per suggestion on one point each).
 ``random``
     Uniform random search: each ask draws every parameter in order from
     ``Generator(PCG64(tuner_seed)).uniform(lower, upper)``.
@@ -350,6 +354,10 @@ class PaperTuner(Tuner):
             verbose=0,
             allow_duplicate_points=True,
         )
+        from ._leangp import lean_copy
+
+        # Same GP, same numbers, without scikit-learn's per-call input checks (see _leangp).
+        self._opt._gp = lean_copy(self._opt._gp)
         self.n_asked = 0
 
     @property
