@@ -146,3 +146,26 @@ def test_disturbance_on_other_grid():
     traj = simulate(paper_preset("pd-pd"), disturbance="uniform", seed=8, config=cfg)
     assert traj.disturbance_values.shape == (4000, 2)
     assert traj.disturbance_values.tobytes() == Disturbance("uniform").sample(8, 4000).tobytes()
+
+
+def test_widening_multiply_equals_python_integers():
+    """The one-instruction 128-bit product (_mulhi) against 32-bit pieces and exact ints."""
+    import numba
+
+    from flexjoint._rng import _mulhi, _mulhi_32
+
+    @numba.njit
+    def both(a, b):
+        o1, o2 = np.empty_like(a), np.empty_like(a)
+        for i in range(a.size):
+            o1[i], o2[i] = _mulhi(a[i], b[i]), _mulhi_32(a[i], b[i])
+        return o1, o2
+
+    rng = np.random.default_rng(3)
+    a = rng.integers(0, 2**64 - 1, 2000, dtype=np.uint64, endpoint=True)
+    b = rng.integers(0, 2**64 - 1, 2000, dtype=np.uint64, endpoint=True)
+    a[:3] = [0, 1, 2**64 - 1]
+    b[:3] = [2**64 - 1, 2**64 - 1, 2**64 - 1]
+    hi, hi32 = both(a, b)
+    assert np.array_equal(hi, hi32)
+    assert [int(h) for h in hi] == [(int(x) * int(y)) >> 64 for x, y in zip(a, b, strict=True)]

@@ -13,8 +13,13 @@ in the caller's local variables, so the kernel keeps it in registers.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 __all__ = ["pcg64_doubles", "pcg64_draw", "pcg64_seed"]
@@ -41,8 +46,29 @@ _MUL_LO = np.uint64(4865540595714422341)
 _INV53 = 1.0 / 9007199254740992.0
 
 
+@intrinsic
+def _mulhi_u128(typingctx: Any, a: Any, b: Any) -> Any:  # pragma: no cover - compiled
+    """High 64 bits of the 128-bit product ``a * b``: one widening multiply in LLVM IR."""
+    if a != types.uint64 or b != types.uint64:
+        return None
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        wide = ir.IntType(128)
+        product = builder.mul(builder.zext(args[0], wide), builder.zext(args[1], wide))
+        return builder.trunc(builder.lshr(product, ir.Constant(wide, 64)), ir.IntType(64))
+
+    return types.uint64(types.uint64, types.uint64), codegen
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _mulhi(a: np.uint64, b: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    """High word of ``a * b`` (the compiled kernel uses :func:`_mulhi_u128`)."""
+    return _mulhi_u128(a, b)  # type: ignore[call-arg]  # typingctx is Numba's
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mulhi_32(a: np.uint64, b: np.uint64) -> np.uint64:  # pragma: no cover - compiled
+    """High word of ``a * b`` from four 32-bit products (portable check of :func:`_mulhi`)."""
     a_lo = a & _M32
     a_hi = a >> _S32
     b_lo = b & _M32

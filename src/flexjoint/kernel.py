@@ -21,6 +21,7 @@ Packed inputs: ``ref = [kind, A, a, b]`` (:class:`flexjoint.references.Reference
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -121,9 +122,7 @@ def _step(
     x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
     p: NDArray[np.float64], dt: float, integrator: int,
 ) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
-    """One integration step of size ``dt`` with ``u, d`` held."""
-    if integrator == 2:
-        return _exact_step(x1, x2, x3, x4, u, d1, d2, p, dt)
+    """One Euler (``integrator == 0``) or RK4 step of size ``dt`` with ``u, d`` held."""
     f1, f2, f3, f4 = plant_rhs(x1, x2, x3, x4, u, d1, d2, p)
     if integrator == 0:
         return x1 + dt * f1, x2 + dt * f2, x3 + dt * f3, x4 + dt * f4
@@ -138,6 +137,49 @@ def _step(
         x3 + s * (f3 + 2.0 * g3 + 2.0 * k3 + m3),
         x4 + s * (f4 + 2.0 * g4 + 2.0 * k4 + m4),
     )
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _step_exact(
+    x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
+    p: NDArray[np.float64], dt: float, integrator: int,
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    """:func:`_exact_step` with :func:`_step`'s signature (the ``exact`` integrator)."""
+    return _exact_step(x1, x2, x3, x4, u, d1, d2, p, dt)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _step_any(
+    x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
+    p: NDArray[np.float64], dt: float, integrator: int,
+) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
+    """Any integrator by index (the per-step API; the batch kernel specializes instead)."""
+    if integrator == 2:
+        return _exact_step(x1, x2, x3, x4, u, d1, d2, p, dt)
+    return _step(x1, x2, x3, x4, u, d1, d2, p, dt, integrator)
+
+
+def _with_step(func: Any, name: str, step: Any) -> Any:
+    """``func`` compiled against another step function: same source, its own name and cache.
+
+    The episode loop is written once (:func:`_episode`) and refers to ``_step``. For the
+    adaptive ``exact`` integrator the same code is rebuilt with ``_step`` bound to
+    :func:`_step_exact`, so Numba inlines each step function into its own loop. (A branch
+    to the adaptive integrator inside the Euler loop, or a step function passed as an
+    argument, costs the Euler episode about 15 %.)
+    """
+    import types as pytypes
+
+    glb = dict(func.__globals__)
+    glb["_step"] = step
+    code = func.__code__.replace(co_name=name, co_qualname=name) if hasattr(func.__code__, "co_qualname") \
+        else func.__code__.replace(co_name=name)
+    out = pytypes.FunctionType(code, glb, name, func.__defaults__, func.__closure__)
+    out.__qualname__ = name
+    out.__module__ = func.__module__
+    out.__doc__ = func.__doc__
+    out.__annotations__ = dict(func.__annotations__)
+    return out
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -195,7 +237,7 @@ def integrate(
     """
     x1, x2, x3, x4 = x[0], x[1], x[2], x[3]
     for j in range(d.shape[0]):
-        y1, y2, y3, y4 = _step(x1, x2, x3, x4, u, d[j, 0], d[j, 1], p, dt, integrator)
+        y1, y2, y3, y4 = _step_any(x1, x2, x3, x4, u, d[j, 0], d[j, 1], p, dt, integrator)
         if _bad(y1, y2, y3, y4, limit):
             x[0], x[1], x[2], x[3] = x1, x2, x3, x4
             return True
@@ -204,15 +246,19 @@ def integrate(
     return False
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _episode(
+def _episode_py(
     mode: int, gains: NDArray[np.float64], p: NDArray[np.float64], dom: NDArray[np.float64],
     x0: NDArray[np.float64], seed: np.uint64, ref: NDArray[np.float64], dist: NDArray[np.float64],
     dt: float, spc: int, n_control: int, integrator: int, limit: float,
     record: bool, rec_x: NDArray[np.float64], rec_c: NDArray[np.float64], rec_d: NDArray[np.float64],
     final: NDArray[np.float64],
 ) -> tuple[float, bool, int, int]:  # pragma: no cover - compiled
-    """Run one episode; return ``(cost, diverged, n_control_done, n_states)``."""
+    """Run one episode; return ``(cost, diverged, n_control_done, n_states)``.
+
+    The one source of the episode loop: compiled as :func:`_episode` (Euler and RK4
+    through ``_step``) and, with ``_step`` bound to :func:`_step_exact`, as
+    :func:`_episode_exact` (see :func:`_with_step`).
+    """
     kind = int(dist[0])
     uniform = kind == 1
     per_control = dist[3] != 0.0
@@ -267,6 +313,12 @@ def _episode(
     return cost, False, n_control, j + 1
 
 
+_episode = numba.njit(cache=True, nogil=True, error_model="numpy")(_episode_py)
+_episode_exact = numba.njit(cache=True, nogil=True, error_model="numpy")(
+    _with_step(_episode_py, "_episode_exact", _step_exact)
+)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _episode_into(
     b: int, modes: NDArray[np.int64], gains: NDArray[np.float64], plants: NDArray[np.float64],
@@ -280,10 +332,16 @@ def _episode_into(
     """Run episode ``b`` of a batch and store its outputs (shared by both batch kernels)."""
     i = np.int64(b)  # a prange index may arrive unsigned; keep every index signed
     r = i * np.int64(1 if record else 0)
-    c, dv, nd, ns = _episode(
-        modes[i], gains[i], plants[i], dom, x0[i], seeds[i], ref, dist,
-        dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[i],
-    )
+    if integrator == 2:
+        c, dv, nd, ns = _episode_exact(
+            modes[i], gains[i], plants[i], dom, x0[i], seeds[i], ref, dist,
+            dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[i],
+        )
+    else:
+        c, dv, nd, ns = _episode(
+            modes[i], gains[i], plants[i], dom, x0[i], seeds[i], ref, dist,
+            dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[i],
+        )
     cost[i] = c
     diverged[i] = dv
     n_done[i] = nd
