@@ -48,6 +48,29 @@ def test_protocol_parallel_equals_serial():
     assert par.specs == ser.specs
 
 
+def test_protocols_in_one_pool_equal_separate_protocols(tmp_path):
+    """tune_protocols: the studies of two tuners share workers, results as if run apart."""
+    from flexjoint.tuning import tune_protocols
+
+    both = tune_protocols(["random", "paper"], seed=2, budget=6, study_dirs={"random": tmp_path / "r"},
+                          parallel=True, workers=3)
+    assert list(both) == ["random", "paper"]
+    for tuner, res in both.items():
+        alone = tune_paper_protocol(tuner=tuner, seed=2, budget=6, parallel=False)
+        assert {k: v.params for k, v in res.studies.items()} == {k: v.params for k, v in alone.studies.items()}
+        assert res.specs == alone.specs
+        assert res.settings["tuner"] == tuner
+    assert sorted(p.name for p in (tmp_path / "r").iterdir() if p.suffix == ".sqlite") == sorted(
+        ["stage1_pd-pd.sqlite", "ablation_single-pd.sqlite", "stage2_fuzzy-fuzzy.sqlite",
+         "ablation_fuzzy-pd.sqlite", "ablation_pd-fuzzy.sqlite"])
+    with pytest.raises(ConfigError, match="distinct"):
+        tune_protocols(["random", "random"])
+    with pytest.raises(ConfigError, match="not run"):
+        tune_protocols(["random"], study_dirs={"paper": tmp_path})
+    with pytest.raises(ConfigError, match="workers"):
+        tune_protocols(["random"], workers=0)
+
+
 def test_convergence_data_and_figure(tmp_path):
     runs = [run_study(default_space("pd-pd"), tuner="random", seed=s, budget=12) for s in range(3)]
     cd = convergence_data(runs)
@@ -79,10 +102,10 @@ class _DieOnUnpickle:
 def test_a_dead_worker_is_a_study_error_not_an_interruption():
     """A worker that dies without a Ctrl-C is reported as what it is, with the way to resume."""
     from flexjoint.errors import StudyError
-    from flexjoint.tuning.pipelines import _run_jobs
+    from flexjoint.tuning.pipelines import _run_dag
 
     space = default_space("pd-pd").to_dict()
-    jobs = [{"name": name, "space": space, "path": None, "progress": _DieOnUnpickle(),
-             "kwargs": {"tuner": "random", "budget": 2}} for name in ("stage1", "single-pd")]
+    jobs = [{"name": name, "space": space, "path": None, "progress": _DieOnUnpickle(), "rank": (0, i),
+             "kwargs": {"tuner": "random", "budget": 2}} for i, name in enumerate(("stage1", "single-pd"))]
     with pytest.raises(StudyError, match=r"died unexpectedly.*rerun to resume"):
-        _run_jobs(jobs, True, {})
+        _run_dag(jobs, lambda job, res, refusal: [], True, 2)

@@ -140,25 +140,27 @@ def _eval_seeds(seed: int, n: int) -> list[int]:
 
 
 def _tune(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
-    """Run the paper protocol with each tuner; return {tuner: protocol result}."""
+    """Run the paper protocol with each tuner, all studies in one pool; return {tuner: result}."""
     from .tuning import DEFAULT_TUNER
-    from .tuning.pipelines import tune_paper_protocol
+    from .tuning.pipelines import default_workers, tune_protocols
 
     tuners = ["paper"] + ([DEFAULT_TUNER] if DEFAULT_TUNER != "paper" else [])
-    out: dict[str, Any] = {}
-    for tuner in tuners:
-        t0 = time.perf_counter()
-        run.log(f"[reproduce] tuning with '{tuner}' ({opts.stage_budget} episodes per stage) …")
-        res = tune_paper_protocol(
-            tuner=tuner, seed=opts.seed, budget=opts.stage_budget,
-            disturbance=opts.tuning_disturbance, study_dir=run.out / "studies" / tuner,
-            progress=opts.progress, parallel=True, elsewhere="another --output directory",
-        )
-        if res.interrupted:
-            raise KeyboardInterrupt
-        out[tuner] = res
-        run.log(f"[reproduce]   done in {time.perf_counter() - t0:.1f} s")
-    return out
+    t0 = time.perf_counter()
+    workers = default_workers()
+    run.log(f"[reproduce] tuning with {' and '.join(repr(t) for t in tuners)} "
+            f"({opts.stage_budget} episodes per stage, {workers} worker processes) …")
+    out = tune_protocols(
+        tuners, seed=opts.seed, budget=opts.stage_budget, disturbance=opts.tuning_disturbance,
+        study_dirs={t: run.out / "studies" / t for t in tuners}, progress=opts.progress,
+        parallel=True, workers=workers, elsewhere="another --output directory",
+    )
+    if any(res.interrupted for res in out.values()):
+        raise KeyboardInterrupt
+    for tuner, res in out.items():
+        run.log(f"[reproduce]   {tuner}: last study done after {res.wall_time_s:.1f} s "
+                f"(simulation {res.sim_time_s:.1f} s, tuner {res.tuner_time_s:.1f} s, summed over studies)")
+    run.log(f"[reproduce]   tuning done in {time.perf_counter() - t0:.1f} s")
+    return dict(out)
 
 
 # --------------------------------------------------------------------------- evaluation

@@ -9,7 +9,8 @@
   ``cmaes`` (Optuna, optional), ``de`` (SciPy differential evolution, global reference).
 * :class:`Study` / :func:`run_study` — the loop with SQLite storage, resume, progress,
   Ctrl-C; :class:`StudyResult`; :func:`load_study`, :func:`export_csv`.
-* :func:`tune_paper_protocol` — stage 1 → stage 2 and the ablations.
+* :func:`tune_paper_protocol` — stage 1 → stage 2 and the ablations;
+  :func:`tune_protocols` — the same for several tuners in one pool of workers.
 * :func:`convergence_data`, :func:`plot_convergence` — best cost so far vs episode.
 
 See ``docs/tuning.md``.
@@ -26,7 +27,7 @@ from .objective import (
     episode_seeds,
     tuner_seed,
 )
-from .pipelines import PROTOCOL_STUDIES, ProtocolResult, tune_paper_protocol
+from .pipelines import PROTOCOL_STUDIES, ProtocolResult, tune_paper_protocol, tune_protocols
 from .safe import NoCertifiedGainsError, SafeBOTuner
 from .space import DEFAULT_BOUNDS, STAGE1_GAINS, SearchSpace, controller_parameters, default_space, flr_space
 from .study import SCHEMA_VERSION, Study, StudyResult, export_csv, load_study, run_study
@@ -79,5 +80,6 @@ __all__ = [
     "register_tuner",
     "run_study",
     "tune_paper_protocol",
+    "tune_protocols",
     "tuner_seed",
 ]

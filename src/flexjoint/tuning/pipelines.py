@@ -13,7 +13,9 @@ study            controller       search space
 Every study uses the same study seed, so ``stage1`` is exactly
 ``flexjoint tune --controller pd-pd --seed S``. ``stage1`` and ``single-pd`` are
 independent and run in parallel worker processes; the other three start when stage 1
-is done (two workers, ``stage2`` first). With a ``study_dir`` every study is a
+is done (``stage2`` first). :func:`tune_protocols` runs the protocols of several tuners
+in one pool of workers (``reproduce`` does, for ``paper`` and ``safe-bo``). With a
+``study_dir`` every study is a
 resumable SQLite file there (``stage1_pd-pd.sqlite``, …); rerunning resumes them.
 
 Worker processes are started with the ``spawn`` method: a script calling
@@ -40,7 +42,10 @@ from .space import SearchSpace, default_space, flr_space
 from .study import StudyResult, run_study
 from .tuners import DEFAULT_TUNER
 
-__all__ = ["PROTOCOL_STUDIES", "STUDY_CONTROLLERS", "ProtocolResult", "tune_paper_protocol"]
+__all__ = [
+    "PROTOCOL_STUDIES", "STUDY_CONTROLLERS", "ProtocolResult", "default_workers", "tune_paper_protocol",
+    "tune_protocols",
+]
 
 #: Studies of the protocol, in the order they are started.
 PROTOCOL_STUDIES: tuple[str, ...] = ("stage1", "single-pd", "stage2", "fuzzy-pd", "pd-fuzzy")
@@ -151,53 +156,240 @@ def _run_job(job: Mapping[str, Any]) -> StudyResult:
                      position=job.get("position"), **job["kwargs"])
 
 
-def _run_jobs(
-    jobs: Sequence[dict[str, Any]], parallel: bool, skipped: dict[str, str]
-) -> tuple[dict[str, StudyResult], bool]:
-    """Run studies; a study a safe tuner refuses (no certified gains) goes to ``skipped``."""
+#: Order in which ready studies of one protocol start (stage 1 first: three studies wait on it).
+_PRIORITY = {"stage1": 0, "stage2": 1, "fuzzy-pd": 2, "pd-fuzzy": 3, "single-pd": 4}
+
+
+def default_workers() -> int:
+    """Worker processes for parallel protocols: one more than the CPUs, at least 2.
+
+    The studies are single-threaded (BLAS pinned to one thread) and of unequal length,
+    and three of them wait for stage 1. One process more than there are cores lets the
+    operating system share the cores among the three stage-2 studies instead of
+    leaving one core idle while the third waits (measured on 2 cores: ``reproduce``
+    about 15 % faster than with 2 workers).
+    """
+    import os
+
+    return max(2, (os.cpu_count() or 1) + 1)
+
+
+def _run_dag(
+    initial: Sequence[dict[str, Any]],
+    follow: Any,
+    parallel: bool,
+    workers: int,
+) -> bool:
+    """Run studies as their inputs become ready; return whether Ctrl-C stopped the run.
+
+    ``initial`` jobs are ready at once. ``follow(job, result, refusal)`` is called as each
+    study ends — ``result`` a :class:`StudyResult`, or ``None`` with ``refusal`` the
+    reason when a safe tuner refused to run it (no certified gains) — and returns the
+    jobs that become ready. Ready jobs start in ``job["rank"]`` order; at most
+    ``workers`` run at once (one at a time, in this process, without ``parallel``).
+    """
     from .safe import NoCertifiedGainsError
 
-    results: dict[str, StudyResult] = {}
-    interrupted = False
-    if not parallel or len(jobs) == 1:
-        for job in jobs:
+    ready = sorted(initial, key=lambda j: j["rank"])
+    if not parallel:
+        while ready:
+            job = ready.pop(0)
             try:
                 res = _run_job({**job, "position": None})
             except NoCertifiedGainsError as exc:
-                skipped[job["name"]] = str(exc)
+                ready = sorted(ready + list(follow(job, None, str(exc))), key=lambda j: j["rank"])
                 continue
-            results[job["name"]] = res
+            ready = sorted(ready + list(follow(job, res, None)), key=lambda j: j["rank"])
             if res.interrupted:
-                return results, True
-        return results, False
+                return True
+        return False
+    interrupted = False
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as ex:
-        futs: dict[Future[StudyResult], str] = {}
-        for i, job in enumerate(jobs):
-            futs[ex.submit(_run_job, {**job, "position": i % 2})] = job["name"]
-        pending = set(futs)
-        while pending:
+    free_positions = list(range(workers))
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        running: dict[Future[StudyResult], tuple[dict[str, Any], int]] = {}
+        while ready or running:
+            while ready and free_positions and not interrupted:
+                job = ready.pop(0)
+                pos = free_positions.pop(0)
+                running[ex.submit(_run_job, {**job, "position": pos})] = (job, pos)
+            if not running:
+                break
             try:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            except KeyboardInterrupt:
+                done, _ = wait(set(running), return_when=FIRST_COMPLETED)
+            except KeyboardInterrupt:  # the workers got the Ctrl-C too and are saving
                 interrupted = True
+                ready = []
                 continue
             for f in done:
+                job, pos = running.pop(f)
+                free_positions.append(pos)
+                free_positions.sort()
                 try:
                     res = f.result()
                 except BrokenProcessPool:
                     if interrupted:  # Ctrl-C reached the workers too
                         continue
                     raise StudyError(
-                        f"the worker process running study {futs[f]!r} died unexpectedly "
+                        f"the worker process running study {job['name']!r} died unexpectedly "
                         "(killed, or out of memory); finished episodes are saved, rerun to resume"
                     ) from None
                 except NoCertifiedGainsError as exc:
-                    skipped[futs[f]] = str(exc)
-                    continue
-                results[futs[f]] = res
-                interrupted = interrupted or res.interrupted
-    return results, interrupted
+                    new = list(follow(job, None, str(exc)))
+                else:
+                    interrupted = interrupted or res.interrupted
+                    new = list(follow(job, res, None))
+                if not interrupted:
+                    ready = sorted(ready + new, key=lambda j: j["rank"])
+    return interrupted
+
+
+@dataclass
+class _Protocol:
+    """Book-keeping of one tuner's protocol while :func:`tune_protocols` runs it."""
+
+    tuner: str
+    index: int
+    directory: Path | None
+    kwargs: dict[str, Any]
+    settings: dict[str, Any]
+    budget: int
+    stage2_budget: int
+    progress: bool
+    studies: dict[str, StudyResult] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+    error: str | None = None
+    t_end: float = 0.0
+
+    def job(self, name: str, space: SearchSpace, n: int) -> dict[str, Any]:
+        return {
+            "name": name, "protocol": self.index, "space": space.to_dict(),
+            "rank": (self.index, _PRIORITY[name]),
+            "path": None if self.directory is None else str(self.directory / _FILES[name]),
+            "progress": self.progress, "kwargs": {**self.kwargs, "budget": n},
+        }
+
+    def result(self, t0: float, interrupted: bool) -> ProtocolResult:
+        order = {n: i for i, n in enumerate(PROTOCOL_STUDIES)}
+        studies = dict(sorted(self.studies.items(), key=lambda kv: order[kv[0]]))
+        specs: dict[str, ControllerSpec] = {}
+        for res in studies.values():
+            if res.best_spec is not None and not res.interrupted:
+                specs[res.controller] = res.best_spec
+        order_c = {c: i for i, c in enumerate(("pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy", "single-pd"))}
+        specs = dict(sorted(specs.items(), key=lambda kv: order_c[kv[0]]))
+        return ProtocolResult(
+            studies=studies, specs=specs, wall_time_s=max(self.t_end, t0) - t0,
+            interrupted=interrupted, settings=self.settings, skipped=dict(self.skipped),
+        )
+
+
+def tune_protocols(
+    tuners: Sequence[str],
+    seed: int = 0,
+    budget: int = 150,
+    disturbance: str | Disturbance = "none",
+    study_dirs: Mapping[str, str | Path] | None = None,
+    *,
+    progress: bool = False,
+    parallel: bool = True,
+    workers: int | None = None,
+    repeats: int = 1,
+    noise: str = "fresh",
+    tuner_options: Mapping[str, Any] | None = None,
+    stage2_budget: int | None = None,
+    elsewhere: str = "another study_dir",
+) -> dict[str, ProtocolResult]:
+    """:func:`tune_paper_protocol` for several tuners at once, in one pool of workers.
+
+    The studies of all protocols form one dependency graph (each protocol's stage 2 and
+    ablations wait for its stage 1) and share the worker processes: a study starts as
+    soon as its inputs exist and a worker is free, stage-1 studies and the first tuner's
+    studies first. The results are those of separate :func:`tune_paper_protocol` calls.
+
+    Parameters
+    ----------
+    tuners : sequence of str
+        Distinct tuner names, one protocol each.
+    study_dirs : mapping of str to path, optional
+        Study directory per tuner (in memory for a tuner not in it).
+    workers : int, optional
+        Worker processes (default :func:`default_workers`).
+    seed, budget, disturbance, progress, parallel, repeats, noise, tuner_options, stage2_budget, elsewhere
+        As for :func:`tune_paper_protocol`, shared by every protocol.
+
+    Returns
+    -------
+    dict of str to ProtocolResult
+        Keyed by tuner, in the order given. A protocol's ``wall_time_s`` runs from the
+        common start to the end of its last study.
+
+    Raises
+    ------
+    StudyError
+        If a protocol's stage 1 finds no gains that do not diverge (the other protocols
+        are finished first, so their studies are saved).
+    """
+    t0 = time.perf_counter()
+    names = list(tuners)
+    if not names or len(set(names)) != len(names) or not all(isinstance(t, str) for t in names):
+        raise ConfigError(f"tuners must be distinct tuner names, got {tuners!r}")
+    n_workers = default_workers() if workers is None else workers
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    dist = Disturbance.from_name(disturbance)
+    dirs = dict(study_dirs or {})
+    unknown = sorted(set(dirs) - set(names))
+    if unknown:
+        raise ConfigError(f"study_dirs names tuner(s) not run: {', '.join(map(repr, unknown))}")
+    protocols: list[_Protocol] = []
+    for i, tuner in enumerate(names):
+        directory = None if dirs.get(tuner) is None else Path(dirs[tuner])
+        if directory is not None:
+            if directory.exists() and not directory.is_dir():
+                raise ConfigError(f"study directory {str(directory)!r} is not a directory")
+            directory.mkdir(parents=True, exist_ok=True)
+        kwargs: dict[str, Any] = {
+            "tuner": tuner, "seed": seed, "disturbance": dist, "repeats": repeats, "noise": noise,
+            "tuner_options": dict(tuner_options or {}), "elsewhere": elsewhere,
+        }
+        settings = {
+            "tuner": tuner, "seed": seed, "budget": budget, "stage2_budget": stage2_budget or budget,
+            "disturbance": dist.to_dict(), "repeats": repeats, "noise": noise,
+            "tuner_options": dict(tuner_options or {}),
+            "study_dir": None if directory is None else str(directory),
+        }
+        protocols.append(_Protocol(tuner, i, directory, kwargs, settings, budget,
+                                   stage2_budget or budget, progress))
+
+    def follow(job: dict[str, Any], res: StudyResult | None, refusal: str | None) -> list[dict[str, Any]]:
+        proto = protocols[job["protocol"]]
+        proto.t_end = time.perf_counter()
+        name = job["name"]
+        if res is None:
+            proto.skipped[name] = refusal or "refused"
+            if name == "stage1":
+                proto.error = f"stage 1 could not run: {proto.skipped[name]}"
+            return []
+        proto.studies[name] = res
+        if name != "stage1" or res.interrupted:
+            return []
+        gains = res.best_spec
+        if gains is None:
+            proto.error = "stage 1 found no gains that do not diverge; raise the budget or change the seed"
+            return []
+        return [proto.job(n, flr_space(STUDY_CONTROLLERS[n], gains), proto.stage2_budget)
+                for n in ("stage2", "fuzzy-pd", "pd-fuzzy")]
+
+    initial = [job for proto in protocols
+               for job in (proto.job("stage1", default_space("pd-pd"), budget),
+                           proto.job("single-pd", default_space("single-pd"), budget))]
+    interrupted = _run_dag(initial, follow, parallel, n_workers)
+    if not interrupted:
+        for proto in protocols:
+            if proto.error is not None:
+                raise StudyError(proto.error if len(protocols) == 1 else f"tuner {proto.tuner!r}: {proto.error}")
+    return {proto.tuner: proto.result(t0, interrupted) for proto in protocols}
 
 
 def tune_paper_protocol(
@@ -214,6 +406,7 @@ def tune_paper_protocol(
     tuner_options: Mapping[str, Any] | None = None,
     stage2_budget: int | None = None,
     elsewhere: str = "another study_dir",
+    workers: int | None = None,
 ) -> ProtocolResult:
     """Run stage 1 → stage 2 and the ablations (see the module table).
 
@@ -232,7 +425,7 @@ def tune_paper_protocol(
     progress : bool
         Progress bars on standard error.
     parallel : bool
-        Two worker processes (``False``: one study after another, in this process).
+        Worker processes (``False``: one study after another, in this process).
     repeats, noise, tuner_options
         Passed to every :class:`~flexjoint.tuning.study.Study`.
     stage2_budget : int, optional
@@ -240,6 +433,9 @@ def tune_paper_protocol(
     elsewhere : str
         How error messages about a study file name the fix (see
         :class:`~flexjoint.tuning.study.Study`); ``reproduce`` says ``--output``.
+    workers : int, optional
+        Worker processes with ``parallel`` (default :func:`default_workers`);
+        :func:`tune_protocols` runs several protocols in one pool.
 
     Returns
     -------
@@ -250,60 +446,10 @@ def tune_paper_protocol(
     StudyError
         If stage 1 finds no gains that do not diverge.
     """
-    t0 = time.perf_counter()
-    dist = Disturbance.from_name(disturbance)
-    directory = None if study_dir is None else Path(study_dir)
-    if directory is not None:
-        if directory.exists() and not directory.is_dir():
-            raise ConfigError(f"study directory {str(directory)!r} is not a directory")
-        directory.mkdir(parents=True, exist_ok=True)
-    kwargs: dict[str, Any] = {
-        "tuner": tuner, "seed": seed, "disturbance": dist, "repeats": repeats, "noise": noise,
-        "tuner_options": dict(tuner_options or {}), "elsewhere": elsewhere,
-    }
-    settings = {
-        "tuner": tuner, "seed": seed, "budget": budget, "stage2_budget": stage2_budget or budget,
-        "disturbance": dist.to_dict(), "repeats": repeats, "noise": noise,
-        "tuner_options": dict(tuner_options or {}), "study_dir": None if directory is None else str(directory),
-    }
-
-    def job(name: str, space: SearchSpace, n: int) -> dict[str, Any]:
-        return {
-            "name": name, "space": space.to_dict(),
-            "path": None if directory is None else str(directory / _FILES[name]),
-            "progress": progress, "kwargs": {**kwargs, "budget": n},
-        }
-
-    phase_a = [job("stage1", default_space("pd-pd"), budget),
-               job("single-pd", default_space("single-pd"), budget)]
-    skipped: dict[str, str] = {}
-    studies, interrupted = _run_jobs(phase_a, parallel, skipped)
-    specs: dict[str, ControllerSpec] = {}
-    for name in ("stage1", "single-pd"):
-        res = studies.get(name)
-        if res is not None and res.best_spec is not None and not res.interrupted:
-            specs[res.controller] = res.best_spec
-    if not interrupted:
-        if "stage1" not in studies:
-            raise StudyError(f"stage 1 could not run: {skipped.get('stage1', 'unknown reason')}")
-        stage1 = studies["stage1"]
-        gains = stage1.best_spec
-        if gains is None:
-            raise StudyError("stage 1 found no gains that do not diverge; raise the budget or change the seed")
-        n2 = stage2_budget or budget
-        phase_b = [job(name, flr_space(STUDY_CONTROLLERS[name], gains), n2)
-                   for name in ("stage2", "fuzzy-pd", "pd-fuzzy")]
-        more, interrupted = _run_jobs(phase_b, parallel, skipped)
-        studies.update(more)
-        for name in ("stage2", "fuzzy-pd", "pd-fuzzy"):
-            res = more.get(name)
-            if res is not None and res.best_spec is not None and not res.interrupted:
-                specs[res.controller] = res.best_spec
-    order = {n: i for i, n in enumerate(PROTOCOL_STUDIES)}
-    studies = dict(sorted(studies.items(), key=lambda kv: order[kv[0]]))
-    order_c = {c: i for i, c in enumerate(("pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy", "single-pd"))}
-    specs = dict(sorted(specs.items(), key=lambda kv: order_c[kv[0]]))
-    return ProtocolResult(
-        studies=studies, specs=specs, wall_time_s=time.perf_counter() - t0,
-        interrupted=interrupted, settings=settings, skipped=skipped,
+    results = tune_protocols(
+        [tuner], seed, budget, disturbance,
+        None if study_dir is None else {tuner: study_dir},
+        progress=progress, parallel=parallel, workers=workers, repeats=repeats, noise=noise,
+        tuner_options=tuner_options, stage2_budget=stage2_budget, elsewhere=elsewhere,
     )
+    return results[tuner]
