@@ -491,6 +491,26 @@ def test_region_of_attraction(tmp_path) -> None:
         region_of_attraction(paper_preset("pd-pd"), n=1)
 
 
+def test_region_of_attraction_partly_converged_grid_point_by_point() -> None:
+    """A grid with both outcomes (2 s episodes): every cell equals its own simulation."""
+    from flexjoint import SimConfig, simulate
+
+    cfg = SimConfig(duration=2.0)
+    spec = paper_preset("pd-pd")
+    roa = region_of_attraction(spec, axes=("x1", "x2"), ranges=((-3.0, 3.0), (-10.0, 10.0)), n=(7, 5),
+                               config=cfg, parallel=False)
+    assert 0.1 < roa.converged.mean() < 0.9  # both outcomes present: orientation matters
+    x_eq = roa.equilibrium
+    for i in range(7):
+        for j in range(5):
+            x0 = np.array(roa.base_state)
+            x0[0], x0[1] = roa.values[0][i], roa.values[1][j]
+            traj = simulate(spec, x0=x0, reference=HOLD, config=cfg)
+            err = np.max(np.abs(traj.states[-1] - x_eq))
+            assert roa.final_error[i, j] == pytest.approx(err, rel=1e-12, abs=1e-15)
+            assert roa.converged[i, j] == (err < roa.tol)
+
+
 # ----------------------------------------------------------------- report / JSON
 
 
