@@ -9,9 +9,13 @@ steps, uniform ±10 rad/s² disturbance redrawn every Euler step, a new seed per
 2. ``simulate_batch(B=1)`` — the public front end, ``simulate_batch(spec, seeds=s,
    disturbance="uniform", parallel=False)``: validation, packing and result objects included.
 3. ``kernel, serial batch`` — one ``run_batch_serial`` call over B episodes, per episode.
-4. ``NumPy/Python loop`` — the plain per-step loop of the same episode from
-   ``tests/test_kernel.py`` (``reference_episode``, the test suite's independent oracle),
-   with the disturbances drawn by ``numpy.random.default_rng(seed)``.
+4. ``plain-Python loop`` — the plain per-step loop of the same episode from
+   ``tests/test_kernel.py`` (``reference_episode``, the test suite's independent oracle,
+   Python floats and ``math``), with the disturbances drawn by
+   ``numpy.random.default_rng(seed)``; and ``NumPy-array loop`` — the same episode with
+   the state and the fuzzy rule evaluation as NumPy arrays per step
+   (:func:`numpy_array_episode`). The speed-up target is checked against the faster of
+   the two.
 5. ``batch 1 thread`` / ``batch N threads`` — ``run_batch`` (parallel) over B = 4096
    episodes with ``numba.set_num_threads(1)`` and ``(N)``.
 
@@ -138,6 +142,65 @@ def time_numpy_loop(oracle, episodes: int) -> tuple[float, float]:
     return per, err
 
 
+def numpy_array_episode(oracle, d: np.ndarray) -> float:
+    """The same fuzzy-fuzzy episode with NumPy arrays per step (state, membership, rules).
+
+    Written here for timing only, from SPEC.md (the rule tables come from the test
+    oracle): ``x`` is a length-4 array updated by array arithmetic, and each FLR is
+    ``outer(mu_e, mu_de)`` against the singleton matrices. Returns the cost J.
+    """
+    p = PlantParams()
+    kp_table, kd_table = np.array(oracle.KP_TABLE), np.array(oracle.KD_TABLE)
+    terms = np.arange(5)
+
+    def flr(e, de, kp_b, kd_b):
+        def grades(v, lo, hi):
+            w = (hi - lo) / 4.0
+            return np.maximum(0.0, 1.0 - np.abs(np.clip(v, lo, hi) - (lo + terms * w)) / w)
+
+        weights = np.outer(grades(e, -np.pi, np.pi), grades(de, -5.0, 5.0))
+        c_kp = kp_b[0] + kp_table * (kp_b[1] - kp_b[0]) / 4.0
+        c_kd = kd_b[0] + kd_table * (kd_b[1] - kd_b[0]) / 4.0
+        total = weights.sum()
+        return (weights * c_kp).sum() / total, (weights * c_kd).sum() / total
+
+    mgl = p.m * p.g * p.l
+    a = np.array([[0.0, 1.0, 0.0, 0.0], [-p.k / p.I_l, 0.0, p.k / p.I_l, 0.0],
+                  [0.0, 0.0, 0.0, 1.0], [p.k / p.I_m, 0.0, -p.k / p.I_m, -p.mu / p.I_m]])
+    x = np.zeros(4)
+    cost, j = 0.0, 0
+    for n in range(200):
+        x1d = 1.0 if n * 0.05 < 10.0 else 0.0
+        e1, e2 = x1d - x[0], -x[1]
+        cost += abs(e1)
+        dkp1, dkd1 = flr(e1, e2, (15.27, -11.61), (0.1, -3.228))
+        u_pd1 = (52.19 + dkp1) * e1 + (10.18 + dkd1) * e2
+        x3d = u_pd1 * p.I_l / p.k + x[0] + mgl * np.cos(x[0]) / p.k
+        e3, e4 = x3d - x[2], -x[3]
+        dkp2, dkd2 = flr(e3, e4, (2.997, -16.94), (0.9537, -0.1))
+        u = (144.5 + dkp2) * e3 + (8.636 + dkd2) * e4 + u_pd1 * p.I_l + mgl * np.cos(x[0])
+        for _ in range(10):
+            f = a @ x
+            f[1] += -(mgl / p.I_l) * np.cos(x[0]) + d[j, 0]
+            f[3] += u / p.I_m + d[j, 1]
+            x = x + 0.005 * f
+            j += 1
+    return cost
+
+
+def time_numpy_array_loop(oracle, episodes: int) -> tuple[float, float]:
+    costs = []
+    t0 = time.perf_counter()
+    for seed in range(episodes):
+        d = np.random.default_rng(seed).uniform(-10, 10, size=(2000, 2))
+        costs.append(numpy_array_episode(oracle, d))
+    per = (time.perf_counter() - t0) / episodes
+    check = Packed(episodes)
+    check.run(run_batch_serial)
+    err = float(np.max(np.abs(check.cost - np.array(costs)) / np.abs(check.cost)))
+    return per, err
+
+
 def time_batch(B: int, threads: int, repeats: int) -> tuple[float, float]:
     """Best wall time of a parallel batch and the process CPU time / wall time of that run."""
     batch = Packed(B)
@@ -183,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     serial_batch = Packed(B)
     serial = best_of(batch_repeats, lambda: serial_batch.run(run_batch_serial)) / B
     numpy_loop, numpy_err = time_numpy_loop(oracle, numpy_episodes)
+    array_loop, array_err = time_numpy_array_loop(oracle, max(2, numpy_episodes // 4))
     one_thread, usage_1 = time_batch(B, 1, batch_repeats)
     n_thread, usage_n = time_batch(B, args.threads, batch_repeats)
 
@@ -191,7 +255,8 @@ def main(argv: list[str] | None = None) -> int:
         ("kernel, 1 episode/call (run_batch_serial, B=1)", single * us, "µs/episode"),
         ("simulate_batch(B=1, parallel=False)", front * us, "µs/episode"),
         (f"kernel, serial batch (B={B})", serial * us, "µs/episode"),
-        ("NumPy/Python per-step loop (tests/test_kernel.py)", numpy_loop * us, "µs/episode"),
+        ("plain-Python per-step loop (tests/test_kernel.py)", numpy_loop * us, "µs/episode"),
+        ("NumPy-array per-step loop (numpy_array_episode)", array_loop * us, "µs/episode"),
         (f"batch B={B}, 1 thread (run_batch)", one_thread * 1e3,
          f"ms/batch  (CPU/wall {usage_1:.2f})"),
         (f"batch B={B}, {args.threads} threads (run_batch)", n_thread * 1e3,
@@ -209,12 +274,12 @@ def main(argv: list[str] | None = None) -> int:
     for name, value, unit in rows:
         print(f"  {name:<{width}}  {value:12.1f} {unit}")
     print()
-    speed_numpy = numpy_loop / single
+    speed_numpy = min(numpy_loop, array_loop) / single  # the faster of the two loops
     speed_threads = one_thread / n_thread
     checks = [
         ("single episode", f"{single * us:.1f} µs", f"<= {TARGET_EPISODE_US:.0f} µs",
          single * us <= TARGET_EPISODE_US),
-        ("NumPy loop / kernel", f"{speed_numpy:.0f}x", f">= {TARGET_SPEEDUP_NUMPY:.0f}x",
+        ("faster loop / kernel", f"{speed_numpy:.0f}x", f">= {TARGET_SPEEDUP_NUMPY:.0f}x",
          speed_numpy >= TARGET_SPEEDUP_NUMPY),
         (f"1 thread / {args.threads} threads", f"{speed_threads:.2f}x",
          f">= {TARGET_SPEEDUP_THREADS}x", speed_threads >= TARGET_SPEEDUP_THREADS),
@@ -224,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads > 1 and usage_n < 1.3:
         print("  note: run_batch used about one CPU with several threads: the parallel kernel "
               "was loaded\n  from a cache entry written by the serial one (see docs/conventions.md)")
-    print(f"\n  NumPy loop vs kernel cost, max relative difference: {numpy_err:.1e}")
+    print(f"\n  loops vs kernel cost, max relative difference: plain Python {numpy_err:.1e}, "
+          f"NumPy arrays {array_err:.1e}")
     print("\nrerun: PYTHONPATH=src python benchmarks/bench_kernel.py" + (" --quick" if quick else ""))
     return 0
 
