@@ -19,6 +19,7 @@ import ast
 import itertools
 import json
 import math
+import os
 import pickle
 import sqlite3
 import warnings
@@ -209,7 +210,56 @@ API_BAD: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     ("seed-beyond-uint64", lambda t: simulate(PD, seed=2**70), ParameterError, "[0, 2**63 - 1]"),
     ("gains-path-nul", lambda t: load_gains("gains\x00.toml", "pd-pd"), ConfigError, "gains file"),
     ("grid-too-many-steps", lambda t: simulate(PD, config=SimConfig(dt=1e-300)), ParameterError, "dt"),
+    # audit of silent no-ops, bare TypeErrors and messages without a fix
+    ("run-study-path-not-a-path", lambda t: _tuning().run_study(_tuning().default_space("pd-pd"), 5),
+     ConfigError, "study path must be a file path (str or pathlib.Path) or None"),
+    ("study-path-bytes", lambda t: _study(b"s.db"), ConfigError, "study path must be a file path"),
+    ("study-path-nul", lambda t: _study(str(t / "s\x00.db")), ConfigError, "NUL byte"),
+    ("study-tuner-options-list", lambda t: _study(None, tuner_options=[1]), ConfigError,
+     "tuner_options must be a mapping of option names (str) to values"),
+    ("study-tuner-options-int-key", lambda t: _study(None, tuner_options={1: 2.0}), ConfigError,
+     "tuner_options must be a mapping"),
+    ("study-empty-file", lambda t: _study(_empty_file(t)), StudyError,
+     "exists but is empty, not a flexjoint study; delete it or choose another --study path"),
+    ("study-lock-is-a-link", lambda t: _study(_lock_link(t)), StudyError,
+     "is a symbolic link (flexjoint does not follow it); remove it"),
+    ("study-lock-is-a-directory", lambda t: _study(_lock_dir(t)), StudyError, "remove it or choose"),
+    ("study-dangling-link", lambda t: _study(_dangling_link(t)), StudyError,
+     "symbolic link to a missing file"),
+    ("flr-bounds-inf", lambda t: FLRBounds(kp=(1.0, math.inf), kd=(1.0, 2.0)), ParameterError,
+     "FLR bound kp[1] must be finite, got inf; give kp as two finite numbers [l, u]"),
+    ("spec-flr2-inf", lambda t: ControllerSpec("fuzzy-fuzzy", 1.0, 1.0, 1.0, 1.0,
+                                               flr1={"kp": [1.0, -1.0], "kd": [1.0, -1.0]},
+                                               flr2={"kp": [1.0, -1.0], "kd": [math.nan, -1.0]}),
+     ParameterError, "flr2 bound kd[0] must be finite, got nan; give kd in [flr2] as two finite numbers"),
+    ("file-flr1-inf", lambda t: load_gains(_gains_file(t, PDPD_TOML + FLR_TOML.replace("[1.0, -1.0]", "[1.0, inf]")),
+                                           "fuzzy-fuzzy"),
+     ConfigError, "flr1 bound kp[1] must be finite"),
+    ("flat-flr-inf", lambda t: FF.with_flat(flr2_kp_u=math.inf), ParameterError, "flr2 bound kp[1]"),
 ]
+
+
+def _empty_file(tmp: Path) -> Path:
+    p = tmp / "empty.db"
+    p.write_bytes(b"")
+    return p
+
+
+def _lock_link(tmp: Path) -> Path:
+    victim = tmp / "victim.txt"
+    victim.write_text("keep me\n", encoding="utf-8")
+    (tmp / "s.db.lock").symlink_to(victim)
+    return tmp / "s.db"
+
+
+def _lock_dir(tmp: Path) -> Path:
+    (tmp / "s.db.lock").mkdir()
+    return tmp / "s.db"
+
+
+def _dangling_link(tmp: Path) -> Path:
+    (tmp / "s.db").symlink_to(tmp / "nowhere.db")
+    return tmp / "s.db"
 
 def _ids(cases: list[tuple[Any, ...]]) -> list[str]:
     return [c[0] for c in cases]
@@ -225,6 +275,28 @@ def test_api_bad_input_raises_documented_error(
     msg = str(info.value)
     assert needle in msg, msg
     assert "\n" not in msg.strip()
+
+
+def _listing(root: Path) -> dict[str, Any]:
+    """Everything under ``root``: bytes of files, targets of links, ``None`` for directories."""
+    out: dict[str, Any] = {}
+    for p in sorted(root.rglob("*")):
+        out[str(p.relative_to(root))] = (f"-> {os.readlink(p)}" if p.is_symlink()
+                                         else None if p.is_dir() else p.read_bytes())
+    return out
+
+
+@pytest.mark.parametrize("setup", [_empty_file, _lock_link, _lock_dir, _dangling_link],
+                         ids=["empty-file", "lock-link", "lock-directory", "dangling-link"])
+def test_refused_study_paths_write_nothing(setup: Callable[[Path], Path], tmp_path: Path) -> None:
+    """An empty study file, a lock file that is a link or a directory, a dangling study link:
+    refused before anything is written, so no study, lock or journal appears and no
+    target is truncated."""
+    path = setup(tmp_path)
+    before = _listing(tmp_path)
+    with pytest.raises(StudyError):
+        _study(path, tuner="random", budget=2)
+    assert _listing(tmp_path) == before
 
 
 def test_error_hierarchy_is_documented() -> None:

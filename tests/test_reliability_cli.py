@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import shutil
 import sqlite3
@@ -81,8 +82,22 @@ FILES: dict[str, str | bytes] = {
     "space_top_level.toml": "kp1 = [0.0, 1.0]\n",
     "space_table.toml": "[bounds]\nkp1 = {lo = 0.0, hi = 1.0}\n",
     "space_huge_int.toml": "[bounds]\nkp1 = [0, 1" + "0" * 400 + "]\n",
+    "flr_inf.toml": PDPD + FLR.replace("kp = [2.0, -2.0]", "kp = [2.0, inf]"),
+    "flr_nan.toml": PDPD + FLR.replace("kd = [0.5, -0.5]", "kd = [nan, -0.5]"),
+    "empty.db": b"",
 }
-DIRS = ("adir", "adir/inner")
+DIRS = ("adir", "adir/inner", "dirlock.db.lock")
+#: Symbolic links in the scratch directory: name -> target (relative to the scratch directory).
+LINKS: dict[str, str] = {
+    "study-link.db": "study.db",
+    "space-link.toml": "good_space.toml",
+    "linked.db.lock": "keep.txt",
+    "dangling.db": "missing-target.db",
+    "text-link.db": "not_a_study.db",
+    "empty-link.db": "empty.db",
+}
+#: Hard links in the scratch directory: name -> existing file.
+HARDLINKS: dict[str, str] = {"study-hard.db": "study.db"}
 #: The studies below are made with the paper's tuner; name it (the default tuner may change).
 PAPER = ("--tuner", "paper")
 
@@ -302,6 +317,68 @@ CASES: list[tuple[str, list[str], str]] = [
     ("tune-study-other-sqlite", ["tune", "--controller", "pd-pd", "--study", "{d}/other.sqlite"],
      "not a flexjoint study"),
     ("ana-gains-huge", ["analyze", "--gains", "{d}/huge_gain.toml"], "gain"),
+    # ---- audit: outputs that would overwrite an input, the study or each other (refused up front)
+    ("tune-export-is-study", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER, "--budget", "4",
+                              "--export", "{d}/study.db"], "is the study file; give another path"),
+    ("tune-gains-out-is-study", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER,
+                                 "--budget", "4", "--gains-out", "{d}/study.db"], "is the study file"),
+    ("tune-export-is-study-dotted", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER,
+                                     "--budget", "4", "--export", "{d}/adir/../study.db"], "is the study file"),
+    ("tune-export-is-study-relative", ["tune", "--controller", "pd-pd", "--study", "study.db", *PAPER,
+                                       "--budget", "4", "--export", "{d}/study.db"], "is the study file"),
+    ("tune-export-is-study-via-link", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER,
+                                       "--budget", "4", "--export", "{d}/study-link.db"], "is the study file"),
+    ("tune-export-is-study-hard-link", ["tune", "--controller", "pd-pd", "--study", "{d}/study.db", *PAPER,
+                                        "--budget", "4", "--export", "{d}/study-hard.db"], "is the study file"),
+    ("tune-export-is-study-wal", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                  "--export", "{d}/new.db-wal"], "is the study's -wal file; give another path"),
+    ("tune-gains-out-is-study-shm", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                     "--gains-out", "{d}/new.db-shm"], "is the study's -shm file"),
+    ("tune-gains-out-is-study-lock", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                      "--gains-out", "{d}/new.db.lock"], "is the study's lock file"),
+    ("tune-export-is-linked-study-wal", ["tune", "--controller", "pd-pd", "--study", "{d}/study-link.db", *PAPER,
+                                         "--budget", "4", "--export", "{d}/study.db-wal"], "-wal file"),
+    ("tune-export-is-space", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--space",
+                              "{d}/good_space.toml", "--export", "{d}/good_space.toml"],
+     "--export '{d}/good_space.toml' is the --space input file; give another path"),
+    ("tune-gains-out-is-space-via-link", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--space",
+                                          "{d}/good_space.toml", "--gains-out", "{d}/space-link.toml"],
+     "is the --space input file"),
+    ("tune-gains-out-is-fix-gains", ["tune", "--controller", "fuzzy-fuzzy", "--study", "{d}/new.db", "--fix-gains",
+                                     "{d}/pdpd.toml", "--gains-out", "{d}/pdpd.toml"],
+     "is the --fix-gains input file"),
+    ("tune-export-is-plant", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--plant",
+                              "{d}/plant_unknown.toml", "--export", "{d}/plant_unknown.toml"],
+     "is the --plant input file"),
+    ("tune-export-is-gains-out", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db", "--export",
+                                  "{d}/out.txt", "--gains-out", "{d}/adir/../out.txt"],
+     "--export and --gains-out are the same file"),
+    ("tune-export-timing-needs-export", ["tune", "--controller", "pd-pd", "--study", "{d}/new.db",
+                                         "--export-timing"], "--export-timing adds columns to the --export file"),
+    # ---- audit: study paths and lock files that must not be followed, truncated or adopted
+    ("tune-study-empty-file", ["tune", "--controller", "pd-pd", "--study", "{d}/empty.db"],
+     "study file '{d}/empty.db' exists but is empty, not a flexjoint study; delete it or choose another --study path"),
+    ("tune-study-link-to-empty-file", ["tune", "--controller", "pd-pd", "--study", "{d}/empty-link.db"],
+     "exists but is empty"),
+    ("tune-study-link-to-text", ["tune", "--controller", "pd-pd", "--study", "{d}/text-link.db"],
+     "is not a flexjoint study"),
+    ("tune-study-dangling-link", ["tune", "--controller", "pd-pd", "--study", "{d}/dangling.db"],
+     "is a symbolic link to a missing file ('missing-target.db'); remove the link or choose another --study path"),
+    ("tune-study-lock-is-a-link", ["tune", "--controller", "pd-pd", "--study", "{d}/linked.db"],
+     "cannot create lock file '{d}/linked.db.lock': it is a symbolic link"),
+    ("tune-study-lock-is-a-directory", ["tune", "--controller", "pd-pd", "--study", "{d}/dirlock.db"],
+     "cannot create lock file '{d}/dirlock.db.lock': Is a directory; remove it or choose another --study path"),
+    # ---- audit: messages that name the fix
+    ("sim-output-under-file-fix", ["simulate", "--output", "{d}/keep.txt/run"],
+     "Not a directory; choose another --output directory"),
+    ("rep-output-under-file-fix", ["reproduce", "--output", "{d}/keep.txt/res"],
+     "Not a directory; choose another --output directory"),
+    ("sim-gains-flr2-inf", ["simulate", "--controller", "fuzzy-fuzzy", "--gains", "{d}/flr_inf.toml"],
+     "flr2 bound kp[1] must be finite, got inf; give kp in [flr2] as two finite numbers [l, u]"),
+    ("ana-gains-flr1-nan", ["analyze", "--controller", "fuzzy-fuzzy", "--gains", "{d}/flr_nan.toml"],
+     "flr1 bound kd[0] must be finite"),
+    ("tune-fix-gains-flr-ignored-but-checked", ["tune", "--controller", "pd-fuzzy", "--study", "{d}/new.db",
+                                                "--fix-gains", "{d}/flr_inf.toml"], "flr2 bound kp[1]"),
     # ---- top level
     ("top-unknown-command", ["optimize"], "invalid choice: 'optimize'"),
     ("top-no-command", [], "required"),
@@ -309,11 +386,14 @@ CASES: list[tuple[str, list[str], str]] = [
 
 
 def _snapshot(root: Path) -> dict[str, bytes | None]:
-    """Every path under ``root`` with its bytes (``None`` for directories)."""
+    """Every path under ``root`` with its bytes (``None`` for directories, the target for links)."""
     out: dict[str, bytes | None] = {}
     for p in sorted(root.rglob("*")):
         rel = str(p.relative_to(root))
-        out[rel] = None if p.is_dir() else p.read_bytes()
+        if p.is_symlink():  # the link itself (a link replaced by a file is a change)
+            out[rel] = b"symlink -> " + os.fsencode(os.readlink(p))
+        else:
+            out[rel] = None if p.is_dir() else p.read_bytes()
     return out
 
 
@@ -378,6 +458,10 @@ def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, study_files: dict[s
             path.write_bytes(content)
         else:
             path.write_text(content, encoding="utf-8")
+    for name, target in LINKS.items():
+        (tmp_path / name).symlink_to(target)
+    for name, target in HARDLINKS.items():
+        os.link(tmp_path / target, tmp_path / name)
     monkeypatch.chdir(tmp_path)
     return tmp_path
 
@@ -406,7 +490,7 @@ def check_bad(argv: list[str], needle: str, root: Path, capsys: pytest.CaptureFi
 @pytest.mark.parametrize(("case", "argv", "needle"), CASES, ids=[c[0] for c in CASES])
 def test_bad_input(case: str, argv: list[str], needle: str, scratch: Path,
                    capsys: pytest.CaptureFixture[str]) -> None:
-    check_bad(_fill(argv, scratch), needle, scratch, capsys)
+    check_bad(_fill(argv, scratch), needle.replace("{d}", str(scratch)), scratch, capsys)
 
 
 def test_corpus_is_large_enough() -> None:
@@ -519,3 +603,109 @@ def test_reproduce_into_a_folder_with_foreign_studies(scratch: Path, capsys: pyt
     assert "another --output directory" in last and "--study" not in last
     assert "Traceback" not in cap.err
     assert foreign.read_bytes() == before
+
+
+# ------------------------------------------------------------------ audit: links, outputs, silent no-ops
+
+#: What ``reproduce --output DIR`` writes in DIR (entries, glob patterns, ``/`` = sub-directory).
+REPRODUCE_WRITES = ("*.csv", "*.png", "*.svg", "report.md", "results.json", "studies/")
+
+
+class _StopAfterPrepare(Exception):
+    pass
+
+
+def test_reproduce_replaces_symlinks_instead_of_following_them(scratch: Path,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """Links at the files reproduce writes (and in ``studies/``) are removed, never followed.
+
+    The run is stopped right after the output directory is prepared (the full run is
+    slow; ``test_reliability_faults.py::test_reproduce_quick_is_deterministic`` checks
+    that everything reproduce writes is covered by :data:`REPRODUCE_WRITES`).
+    """
+    import flexjoint.cli
+    import flexjoint.experiments as ex
+
+    out = scratch / "results"
+    (out / "studies" / "paper").mkdir(parents=True)
+    outside = scratch / "adir"
+    victims = {}
+    for name in ("results.json", "report.md", "tuned_values.csv", "step_x1.png", "step_x1.svg",
+                 "studies/paper/stage1_pd-pd.sqlite", "studies/paper/stage1_pd-pd.sqlite.lock"):
+        victim = outside / name.replace("/", "_")
+        victim.write_text(f"victim {name}\n", encoding="utf-8")
+        victims[victim] = victim.read_bytes()
+        (out / name).symlink_to(victim)
+    (out / "studies" / "de").symlink_to(outside / "inner", target_is_directory=True)
+    (out / "notes.txt").symlink_to(scratch / "keep.txt")  # not written by reproduce: kept
+    seen: list[tuple[str, ...]] = []
+    real_prepare = flexjoint.cli.prepare_output_dir
+
+    def prepare(path: Path, files: tuple[str, ...] = ()) -> Path:
+        seen.append(tuple(files))
+        return real_prepare(path, files)
+
+    def stop(*args: object, **kwargs: object) -> None:
+        raise _StopAfterPrepare
+
+    monkeypatch.setattr(flexjoint.cli, "prepare_output_dir", prepare)
+    monkeypatch.setattr(ex, "_tune", stop)
+    with pytest.raises(_StopAfterPrepare):
+        ex.reproduce(ex.ReproduceOptions(output=out, quick=True, progress=False))
+    assert seen == [REPRODUCE_WRITES]
+    links = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_symlink())
+    assert links == ["notes.txt"]
+    for victim, data in victims.items():
+        assert victim.read_bytes() == data
+    assert list((outside / "inner").iterdir()) == []
+
+
+def test_prepare_output_dir_removes_only_links(scratch: Path) -> None:
+    from flexjoint.cli import prepare_output_dir
+
+    out = scratch / "adir"
+    (out / "a.csv").symlink_to(scratch / "keep.txt")
+    (out / "b.csv").write_text("mine\n", encoding="utf-8")
+    (out / "sub").mkdir()
+    (out / "sub" / "x.db").symlink_to(scratch / "keep.txt")
+    (out / "sub" / "y.db").write_text("y\n", encoding="utf-8")
+    prepare_output_dir(out, ("*.csv", "sub/"))
+    assert not (out / "a.csv").exists() and not (out / "sub" / "x.db").exists()
+    assert (out / "b.csv").read_text(encoding="utf-8") == "mine\n"
+    assert (out / "sub" / "y.db").read_text(encoding="utf-8") == "y\n"
+    assert (scratch / "keep.txt").read_text(encoding="utf-8") == "keep me\n"
+
+
+def test_tune_follows_a_study_link_the_user_named(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--study LINK`` where LINK points to a study: the study behind it is resumed (documented)."""
+    before = (scratch / "study.db").read_bytes()
+    assert main(["tune", "--controller", "pd-pd", "--study", str(scratch / "study-link.db"), *PAPER,
+                 "--budget", "5", "--no-progress", "--json"]) == 0
+    out = capsys.readouterr().out
+    assert '"episodes": 5' in out
+    assert (scratch / "study-link.db").is_symlink()
+    assert (scratch / "study.db").read_bytes() != before  # the target got the new episode
+    conn = sqlite3.connect(f"file:{scratch / 'study.db'}?mode=ro", uri=True)
+    try:
+        assert conn.execute("SELECT COUNT(*) FROM trials").fetchone()[0] == 5
+    finally:
+        conn.close()
+    leftovers = [p.name for p in scratch.iterdir()
+                 if p.name.endswith((".lock", ".new")) and p.is_file() and not p.is_symlink()]
+    assert leftovers == []
+
+
+def test_gains_out_not_written_says_why(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """No episode finished without diverging: exit 0 (the study is valid), one stderr line, no file."""
+    space = scratch / "diverging.toml"
+    space.write_text("[bounds]\nkp1 = [1e6, 1e7]\n", encoding="utf-8")
+    gains = scratch / "best.toml"
+    rc = main(["tune", "--controller", "pd-pd", "--study", str(scratch / "div.db"), "--tuner", "random",
+               "--budget", "2", "--space", str(space), "--no-progress", "--json", "--gains-out", str(gains)])
+    cap = capsys.readouterr()
+    assert rc == 0
+    assert json.loads(cap.out)["best_cost"] is None
+    assert cap.err.count("\n") == 1, cap.err
+    assert f"--gains-out {str(gains)!r} not written" in cap.err
+    assert "no episode finished without diverging (all 2 episodes diverged)" in cap.err
+    assert not gains.exists()

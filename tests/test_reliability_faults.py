@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fnmatch
 import io
 import json
 import os
@@ -49,6 +50,8 @@ ROW_COLUMNS = "idx, params, cost, objective, diverged, seed, seeds, costs"
 TIMING_KEYS = ("wall_time_s", "sim_time_s", "tuner_time_s")
 HANG_GUARD_S = 300.0
 POLL_S = 0.002
+#: What ``reproduce --output DIR`` writes in DIR (as given to ``prepare_output_dir``).
+REPRODUCE_WRITES = ("*.csv", "*.png", "*.svg", "report.md", "results.json", "studies/")
 GOOD_SPACE = "[bounds]\nkp1 = [45.0, 60.0]\nkd1 = [8.0, 12.0]\nkp2 = [135.0, 150.0]\nkd2 = [7.0, 10.0]\n"
 
 
@@ -185,9 +188,11 @@ def default_reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[tu
 # ============================================================ SIGKILL at random moments
 
 def kill_and_resume(tmp: Path, budget: int, seed: int, increments: list[int],
-                    reference: list[tuple[Any, ...]], *extra: str) -> tuple[int, dict[str, Any]]:
+                    reference: list[tuple[Any, ...]], *extra: str, step: int = 1) -> tuple[int, dict[str, Any]]:
     """Run ``tune`` in subprocesses, SIGKILL each at a random moment, then resume to the end.
 
+    ``step`` is the number of episodes the tuner commits per transaction: after every
+    kill the stored count must be a whole number of them (a transaction is all or nothing).
     Returns the number of kills and the ``--json`` output of the run that finished.
     """
     db = tmp / "killed.db"
@@ -218,6 +223,7 @@ def kill_and_resume(tmp: Path, budget: int, seed: int, increments: list[int],
         kills += 1
         rows = trial_rows(db) if db.exists() else []
         assert len(rows) >= before, "a finished episode was lost"
+        assert len(rows) % step == 0, f"part of a transaction was kept: {len(rows)} rows"
         check_rows(rows, reference)
     assert final is not None
     rows = trial_rows(db)
@@ -255,6 +261,29 @@ def test_sigkill_noisy_repeated_episodes(tmp_path: Path, capsys: pytest.CaptureF
     kills, final = kill_and_resume(tmp_path, budget, 3, moments, reference, *extra)
     assert kills == len(moments) == 5
     assert strip_timing(final) == strip_timing(ref_json)
+
+
+#: Episodes the ``de`` tuner asks (and the study commits) at once: popsize 15 x 4 free gains.
+DE_GENERATION = 15 * 4
+
+
+@pytest.mark.slow
+def test_sigkill_de_tuner_commits_whole_generations(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``de`` commits a whole generation (60 episodes) in one transaction.
+
+    Killed at random moments (after k = 0 … 3 more committed generations), the study
+    keeps every committed generation and never part of one; the resumed record and the
+    ``--json`` summary equal an uninterrupted run.
+    """
+    extra = ("--tuner", "de")
+    generations = kill_moments(4242, 6)
+    moments = [k * DE_GENERATION for k in generations]
+    budget = DE_GENERATION * (sum(generations) + len(generations) + 2)
+    reference, ref_json = reference_run(tmp_path, budget, 13, capsys, *extra)
+    kills, final = kill_and_resume(tmp_path, budget, 13, moments, reference, *extra, step=DE_GENERATION)
+    assert kills == len(moments) == 6
+    assert strip_timing(final) == strip_timing(ref_json)
+    assert final["tuner"] == "de" and final["episodes"] == budget
 
 
 # ============================================================ SIGINT (Ctrl-C)
@@ -391,12 +420,19 @@ def _csv_without_timing(data: bytes) -> list[list[str]]:
     return [[r[i] for i in keep] for r in rows]
 
 
+def _without_measured(obj: dict[str, Any]) -> dict[str, Any]:
+    """The ``--json`` object without its measured durations (the keys ending in ``_time_s``)."""
+    return {k: v for k, v in obj.items() if not k.endswith("_time_s")}
+
+
 def test_tune_outputs_are_identical_for_the_same_command(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]) -> None:
-    """``tune --json --export --gains-out`` twice from scratch: same JSON, CSV and TOML (timings excepted)."""
+    """``tune --json --export --gains-out`` twice from scratch: the CSV and TOML are the same
+    bytes; the JSON is the same but for the measured durations (``*_time_s``)."""
     space = tmp_path / "space.toml"
     space.write_text(GOOD_SPACE, encoding="utf-8")
     db, export, gains = tmp_path / "s.db", tmp_path / "episodes.csv", tmp_path / "best.toml"
+    timed = tmp_path / "timed.csv"
     argv = tune_argv(db, 8, 21, "--space", str(space), "--disturbance", "uniform", "--export", str(export),
                      "--gains-out", str(gains))
     runs = []
@@ -409,15 +445,25 @@ def test_tune_outputs_are_identical_for_the_same_command(tmp_path: Path,
         runs.append((out, export.read_bytes(), gains.read_bytes(), trial_rows(db)))
     (j1, e1, g1, r1), (j2, e2, g2, r2) = runs
     assert j1["best_cost"] is not None
-    assert strip_timing(j1) == strip_timing(j2)
-    assert _csv_without_timing(e1) == _csv_without_timing(e2)
+    assert sorted(set(j1) - set(_without_measured(j1))) == sorted(TIMING_KEYS)
+    assert _without_measured(j1) == _without_measured(j2)
+    assert e1 == e2  # the default export has no timing columns: byte-identical
+    assert not set(TIMING_KEYS) & set(e1.decode("utf-8").splitlines()[0].split(","))
     assert g1 == g2
     assert r1 == r2
     # resuming a finished study reproduces the same answer without running anything
     capsys.readouterr()
     assert main(argv) == 0
-    assert strip_timing(json.loads(capsys.readouterr().out)) == strip_timing(j1)
+    assert _without_measured(json.loads(capsys.readouterr().out)) == _without_measured(j1)
     assert trial_rows(db) == r1
+    assert export.read_bytes() == e1
+    # --export-timing adds the measured columns, and only they differ from the default export
+    capsys.readouterr()
+    assert main([*argv, "--export", str(timed), "--export-timing"]) == 0
+    capsys.readouterr()
+    header = timed.read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert [c for c in header if c in TIMING_KEYS] == list(TIMING_KEYS)
+    assert _csv_without_timing(timed.read_bytes()) == _csv_without_timing(e1)
 
 
 def _without_timing(obj: Any) -> Any:
@@ -447,13 +493,28 @@ def test_reproduce_quick_is_deterministic(tmp_path: Path) -> None:
     argv = ["reproduce", "--quick", "--output", str(out), "--seed", "1", "--no-progress"]
     runs = []
     studies = []
+    victims: dict[Path, bytes] = {}
     for hash_seed in ("3", "4"):
+        if victims == {} and out.exists():
+            # every top-level entry the first run wrote is one prepare_output_dir covers
+            names = [p.name for p in out.iterdir()]
+            assert names and all(any(fnmatch.fnmatchcase(n, pat.rstrip("/")) for pat in REPRODUCE_WRITES)
+                                 for n in names), names
+            # links planted where the second run writes are replaced, not followed
+            for name in ("results.json", "report.md", "tuned_values.csv", "step_x1.png"):
+                victim = tmp_path / f"victim-{name}"
+                victim.write_bytes((out / name).read_bytes())
+                victims[victim] = victim.read_bytes()
+                (out / name).unlink()
+                (out / name).symlink_to(victim)
         res = _run(argv, tmp_path, hash_seed)
         assert res.returncode == 0, res.stderr.decode()
         runs.append(_data_files(out))
         studies.append({str(p.relative_to(out)): trial_rows(p) for p in sorted((out / "studies").rglob("*"))
                         if p.is_file() and p.suffix in (".sqlite", ".db")})
     a, b = runs
+    assert victims and all(v.read_bytes() == data for v, data in victims.items())
+    assert not any(p.is_symlink() for p in out.rglob("*"))
     assert "results.json" in a and "report.md" in a
     assert sorted(a) == sorted(b)
     assert studies[0] and studies[0] == studies[1]  # resumed, not re-tuned

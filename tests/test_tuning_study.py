@@ -1,7 +1,9 @@
 from __future__ import annotations
 
+import io
 import json
 import math
+import re
 import sqlite3
 import subprocess
 import sys
@@ -286,3 +288,99 @@ def test_lead_cli_dispatches_tune(tmp_path, capsys):
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     assert out["episodes"] == 3 and (out["best_cost"] is None or math.isfinite(out["best_cost"]))
+
+
+# ----------------------------------------------------------------------- audit
+def test_csv_export_is_timing_free_unless_asked(tmp_path):
+    res = run_study(SPACE, tmp_path / "s.db", tuner="random", seed=1, budget=4)
+    plain = res.to_csv(tmp_path / "a.csv").read_text("utf-8").splitlines()
+    assert plain[0] == ("episode,kp1,kd1,kp2,kd2,cost,objective,diverged,stable,unstable,seed,best_so_far")
+    timed = res.to_csv(tmp_path / "b.csv", timing=True).read_text("utf-8").splitlines()
+    assert timed[0].endswith(",seed,wall_time_s,sim_time_s,tuner_time_s,best_so_far")
+    assert float(timed[1].split(",")[-4]) == res.wall_time[0]
+    # the same study gives the same bytes, and reading it back gives the same file
+    again = export_csv(tmp_path / "s.db", tmp_path / "c.csv")
+    assert again.read_bytes() == (tmp_path / "a.csv").read_bytes()
+    assert export_csv(res, tmp_path / "d.csv", timing=True).read_text("utf-8").splitlines()[0] == timed[0]
+
+
+def test_cli_export_timing_adds_the_measured_columns(tmp_path, capsys):
+    base = ["--controller", "pd-pd", "--study", str(tmp_path / "t.db"), "--budget", "3", "--tuner", "random",
+            "--no-progress"]
+    assert tune_main([*base, "--export", str(tmp_path / "plain.csv")]) == 0
+    assert tune_main([*base, "--export", str(tmp_path / "timed.csv"), "--export-timing"]) == 0
+    capsys.readouterr()
+    plain = (tmp_path / "plain.csv").read_text("utf-8").splitlines()[0].split(",")
+    timed = (tmp_path / "timed.csv").read_text("utf-8").splitlines()[0].split(",")
+    assert not {"wall_time_s", "sim_time_s", "tuner_time_s"} & set(plain)
+    assert [c for c in timed if c not in ("wall_time_s", "sim_time_s", "tuner_time_s")] == plain
+
+
+class _Terminal(io.StringIO):
+    """Standard error that says it is a terminal, so the study shows its tqdm bar."""
+
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_shows_episodes_best_cost_and_rate(tmp_path, monkeypatch):
+    path = tmp_path / "p.db"
+    with Study(path, SPACE, tuner="random", seed=3, budget=3) as st:
+        st.run(progress=False)
+    err = _Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    with Study(path, SPACE, tuner="random", seed=3, budget=8) as st:
+        res = st.run(progress=True, batch=2)
+    text = err.getvalue()
+    assert "random pd-pd" in text  # default label: tuner and controller
+    assert "3/8" in text and "8/8" in text  # starts at the resumed count, ends at the budget
+    assert f"best J {res.best_cost:.5g} rad" in text
+    assert re.search(r"\d\d:\d\d<\d\d:\d\d", text)  # elapsed < remaining (ETA)
+    assert re.search(r"[\d.]+(ep/s|s/ep)", text)  # rate in episodes
+    # no bar when standard error is not a terminal
+    quiet = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    run_study(SPACE, tuner="random", budget=2, progress=True)
+    assert quiet.getvalue() == ""
+
+
+def test_a_new_study_file_appears_complete(tmp_path, monkeypatch):
+    """The study file is created with its definition in one step: never empty, even if killed."""
+    import flexjoint.tuning.study as study_mod
+
+    path = tmp_path / "s.db"
+    seen = []
+    real_connect = study_mod._connect
+
+    def connect(p, *args, **kwargs):
+        if p is not None:
+            check = sqlite3.connect(f"{Path(p).resolve().as_uri()}?immutable=1", uri=True)
+            try:
+                seen.append(check.execute("SELECT controller FROM study").fetchone())
+            finally:
+                check.close()
+        return real_connect(p, *args, **kwargs)
+
+    monkeypatch.setattr(study_mod, "_connect", connect)
+    with Study(path, SPACE, tuner="random", budget=2) as st:
+        st.run(progress=False)
+    assert seen == [("pd-pd",)]
+    monkeypatch.undo()
+
+    # interrupted while the definition is written: no study, temporary or lock file is left
+    other = tmp_path / "other"
+    other.mkdir()
+    real_create = Study._create
+
+    def interrupted(self, mine, conn=None):
+        if conn is not None:
+            raise KeyboardInterrupt
+        return real_create(self, mine, conn)
+
+    monkeypatch.setattr(Study, "_create", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        Study(other / "s.db", SPACE, tuner="random", budget=2)
+    assert list(other.iterdir()) == []
+    monkeypatch.undo()
+    with Study(other / "s.db", SPACE, tuner="random", budget=2) as st:
+        assert st.run(progress=False).episodes == 2

@@ -9,8 +9,10 @@ object on standard output and nothing else there. Every deliberate error
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -52,24 +54,41 @@ def strict_json(obj: Any) -> str:
 def prepare_output_dir(path: str | Path, files: Sequence[str] = ()) -> Path:
     """Create ``path`` as a directory (parents included) or raise :class:`ConfigError`.
 
-    Symbolic links among ``files`` (names about to be written in the directory) are
-    removed first, so writing them never reaches outside the directory.
+    ``files`` names the entries of the directory the command is about to write: plain
+    names (``"run.json"``), glob patterns (``"*.csv"``) or sub-directories (ending in
+    ``/``, such as ``"studies/"``). A symbolic link among them is removed first (the
+    link, never what it points to), and so is every symbolic link inside a named
+    sub-directory (walked without following links), so writing them never reaches
+    outside the directory: the files are then written afresh inside it. ``path`` itself
+    may be a symbolic link to a directory (the user named it).
     """
     out = Path(path)
+    fix = "choose another --output directory"
     try:
         if out.exists() and not out.is_dir():
-            raise ConfigError(f"output path {str(out)!r} exists and is not a directory; choose a directory")
+            raise ConfigError(f"output path {str(out)!r} exists and is not a directory; {fix}")
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".flexjoint-write-test"
         probe.write_bytes(b"")
         probe.unlink()
-        for name in files:
-            target = out / name
-            if target.is_symlink():
-                target.unlink()
+        for entry in sorted(os.listdir(out)):
+            target = out / entry
+            for pattern in files:
+                subdir = pattern.endswith("/")
+                if not fnmatch.fnmatchcase(entry, pattern.rstrip("/")):
+                    continue
+                if target.is_symlink():
+                    target.unlink()
+                elif subdir and target.is_dir():
+                    for root, dirs, names in os.walk(target):  # does not descend into links
+                        for name in [*dirs, *names]:
+                            inner = Path(root) / name
+                            if inner.is_symlink():
+                                inner.unlink()
+                break
     except (OSError, ValueError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc)
-        raise ConfigError(f"cannot write to output directory {str(out)!r}: {reason}") from None
+        raise ConfigError(f"cannot write to output directory {str(out)!r}: {reason}; {fix}") from None
     return out
 
 

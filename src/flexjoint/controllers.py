@@ -23,7 +23,7 @@ import tomllib
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_real, check_keys, read_toml_file
-from .errors import ConfigError
+from .errors import ConfigError, ParameterError
 from .fuzzy import DE_DOMAIN, E_DOMAIN, flr_scalar
 from .plant import PlantParams
 
@@ -86,6 +86,18 @@ def fuzzy_domain_array(
     return np.array([*e_domain, *de_domain], dtype=np.float64)
 
 
+def _flr_pair(which: str | None, name: str, pair: Any) -> tuple[float, float]:
+    """Check one FLR bound pair ``[l, u]``; messages name the regulator (``flr1``/``flr2``) if known."""
+    label = f"FLR bound {name}" if which is None else f"{which} bound {name}"
+    where = name if which is None else f"{name} in [{which}]"
+    if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+        raise ConfigError(f"{label} must be a pair [l, u], got {pair!r}; give {where} as [l, u]")
+    try:
+        return as_real(f"{label}[0]", pair[0]), as_real(f"{label}[1]", pair[1])
+    except ParameterError as exc:
+        raise ParameterError(f"{exc}; give {where} as two finite numbers [l, u]") from None
+
+
 @dataclass(frozen=True)
 class FLRBounds:
     """Output bounds of one fuzzy regulator.
@@ -103,13 +115,7 @@ class FLRBounds:
 
     def __post_init__(self) -> None:
         for name in ("kp", "kd"):
-            pair = getattr(self, name)
-            if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-                raise ConfigError(f"FLR bound {name} must be a pair [l, u], got {pair!r}")
-            object.__setattr__(
-                self, name, (as_real(f"FLR bound {name}[0]", pair[0]),
-                             as_real(f"FLR bound {name}[1]", pair[1]))
-            )
+            object.__setattr__(self, name, _flr_pair(None, name, getattr(self, name)))
 
     @property
     def worst_case(self) -> tuple[float, float]:
@@ -169,7 +175,8 @@ class ControllerSpec:
                     missing = [k for k in ("kp", "kd") if k not in v]
                     if missing:
                         raise ConfigError(f"[{f}] is missing {', '.join(missing)}")
-                    object.__setattr__(self, f, FLRBounds(kp=v["kp"], kd=v["kd"]))
+                    object.__setattr__(self, f, FLRBounds(kp=_flr_pair(f, "kp", v["kp"]),
+                                                          kd=_flr_pair(f, "kd", v["kd"])))
                 else:
                     raise ConfigError(f"{f} must be FLRBounds or a table, got {type(v).__name__}")
         need = self.required_fields(self.name)
@@ -245,7 +252,8 @@ class ControllerSpec:
             keys = _flr_keys(f)
             present = [k in flat for k in keys]
             if all(present):
-                kwargs[f] = FLRBounds(kp=(flat[keys[0]], flat[keys[1]]), kd=(flat[keys[2]], flat[keys[3]]))
+                kwargs[f] = FLRBounds(kp=_flr_pair(f, "kp", (flat[keys[0]], flat[keys[1]])),
+                                      kd=_flr_pair(f, "kd", (flat[keys[2]], flat[keys[3]])))
             elif any(present):
                 raise ConfigError(f"{f} needs all of {', '.join(keys)}")
         return cls(name=name, **kwargs)

@@ -329,7 +329,8 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     """
     from .cli import prepare_output_dir
 
-    out = prepare_output_dir(opts.output)
+    # Everything reproduce writes in DIR: a symbolic link there is replaced, not followed.
+    out = prepare_output_dir(opts.output, ("*.csv", "*.png", "*.svg", "report.md", "results.json", "studies/"))
     run = _Run(out=out, log=log or (lambda s: print(s, file=sys.stderr)))
     t_start = time.perf_counter()
     seeds = _eval_seeds(opts.seed, opts.n_eval_seeds)

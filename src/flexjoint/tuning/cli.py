@@ -4,8 +4,11 @@ The main CLI (:mod:`flexjoint.cli`) calls :func:`add_tune_arguments` and
 :func:`run_tune`; ``python -m flexjoint.tuning.cli ARGS`` runs the same command
 stand-alone. ``--json`` prints one strict JSON object on standard output with
 ``best_cost, best_params, episodes, unstable_episodes, wall_time_s`` (and more keys).
-Bad input raises :class:`~flexjoint.errors.FlexjointError` (exit status 2 in the main
-CLI). Ctrl-C saves everything, prints ``interrupted; rerun the same command to resume``
+``--export`` CSV has no timing columns (the same bytes for the same command) unless
+``--export-timing`` is given. Bad input raises :class:`~flexjoint.errors.FlexjointError`
+(exit status 2 in the main CLI), including ``--export`` / ``--gains-out`` paths that are the
+study file (or its companions), an input file or each other, refused before anything runs.
+Ctrl-C saves everything, prints ``interrupted; rerun the same command to resume``
 on standard error and returns 130.
 """
 
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -60,7 +64,11 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="search-space file: [bounds] name = [lo, hi], [fixed] name = value")
     p.add_argument("--fix-gains", type=path_arg, default=None, metavar="paper|FILE.toml",
                    help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper)")
-    p.add_argument("--export", type=path_arg, default=None, metavar="CSV", help="write every episode to a CSV file")
+    p.add_argument("--export", type=path_arg, default=None, metavar="CSV",
+                   help="write every episode to a CSV file (the same bytes for the same command)")
+    p.add_argument("--export-timing", action="store_true",
+                   help="add the measured columns wall_time_s, sim_time_s, tuner_time_s to --export "
+                        "(these differ from run to run)")
     p.add_argument("--gains-out", type=path_arg, default=None, metavar="FILE.toml",
                    help="write the best gains in the --gains TOML format")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -81,6 +89,48 @@ def _tuner_options(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _same_file(a: str, b: str) -> bool:
+    """Whether paths ``a`` and ``b`` name one file (symbolic links resolved; hard links too)."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+#: The study file and the companions SQLite and the lock keep next to it.
+_STUDY_FILES = (("", "the study file"), ("-wal", "the study's -wal file"),
+                ("-shm", "the study's -shm file"), (".lock", "the study's lock file"))
+
+
+def _check_output_paths(args: argparse.Namespace) -> None:
+    """Refuse ``--export`` / ``--gains-out`` paths that would overwrite an input or each other.
+
+    Called before anything is read, run or written. An output may not be the study file
+    (or its ``-wal``, ``-shm``, ``.lock`` companions, also those of the file behind a
+    symbolic link), the ``--space``, ``--fix-gains`` or ``--plant`` file, or the other
+    output. Paths are compared after resolving symbolic links, and by inode when both exist.
+    """
+    outputs = [(f"--{n.replace('_', '-')}", getattr(args, n)) for n in ("export", "gains_out")
+               if getattr(args, n, None) is not None]
+    study = str(args.study)
+    study_names = [(study + sfx, what) for sfx, what in _STUDY_FILES]
+    study_names += [(os.path.realpath(study) + sfx, what) for sfx, what in _STUDY_FILES]
+    inputs = [(flag, getattr(args, attr, None)) for flag, attr in
+              (("--space", "space"), ("--fix-gains", "fix_gains"), ("--plant", "plant"))]
+    inputs = [(f, v) for f, v in inputs if v is not None and not (f != "--space" and v == "paper")]
+    for flag, target in outputs:
+        for name, what in study_names:
+            if _same_file(target, name):
+                raise ConfigError(f"{flag} {target!r} is {what}; give another path")
+        for iflag, source in inputs:
+            if _same_file(target, str(source)):
+                raise ConfigError(f"{flag} {target!r} is the {iflag} input file; give another path")
+    if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
+        raise ConfigError(f"--export and --gains-out are the same file {outputs[1][1]!r}; give two different paths")
+
+
 def run_tune(args: argparse.Namespace) -> int:
     """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
     from ..controllers import load_gains
@@ -89,6 +139,9 @@ def run_tune(args: argparse.Namespace) -> int:
     from .space import STAGE1_GAINS, SearchSpace, default_space
     from .study import Study
 
+    if args.export_timing and args.export is None:
+        raise ConfigError("--export-timing adds columns to the --export file; give --export CSV too")
+    _check_output_paths(args)
     controller = args.controller
     space = (SearchSpace.from_toml(args.space, controller) if args.space
              else default_space(controller))
@@ -118,9 +171,14 @@ def run_tune(args: argparse.Namespace) -> int:
     ) as study:
         result = study.run(progress=not args.no_progress)
     if args.export:
-        result.to_csv(args.export)
-    if args.gains_out and result.best_spec is not None:
-        Path(args.gains_out).write_text(result.to_toml(), encoding="utf-8")
+        result.to_csv(args.export, timing=args.export_timing)
+    if args.gains_out:
+        if result.best_spec is not None:
+            Path(args.gains_out).write_text(result.to_toml(), encoding="utf-8")
+        else:
+            ran = f"all {result.episodes} episodes diverged" if result.episodes else "no episode has run"
+            print(f"flexjoint: warning: --gains-out {args.gains_out!r} not written: no episode finished "
+                  f"without diverging ({ran}), so there are no best gains", file=sys.stderr)
     if args.json:
         out = result.to_dict()
         if result.best_spec is not None:

@@ -35,7 +35,11 @@ Locking: a study holds an exclusive advisory lock (``flock``) on ``PATH.lock`` w
 open. The operating system drops it when the process ends, however it ends, so a
 stale lock cannot block a later run; a second process opening the same study gets a
 :class:`~flexjoint.errors.StudyError` naming the holder's pid. Readers
-(:func:`load_study`, :func:`export_csv`) need no lock.
+(:func:`load_study`, :func:`export_csv`) need no lock. The lock file is never followed
+through a symbolic link (``O_NOFOLLOW``); a study path that is a link to an existing file
+is followed (the lock then sits next to the real file), a link to nothing is refused, and
+an existing empty file is refused rather than adopted. A new study file is written
+complete in one step (temporary file, then linked into place), so it is never empty.
 """
 
 from __future__ import annotations
@@ -43,10 +47,12 @@ from __future__ import annotations
 import contextlib
 import csv
 import datetime as _dt
+import errno
 import json
 import math
 import os
 import sqlite3
+import stat
 import sys
 import time
 from collections.abc import Mapping
@@ -142,13 +148,52 @@ def _finite_or_none(v: float) -> float | None:
 
 
 # ------------------------------------------------------------------------ lock
-class _Lock:
-    """Exclusive advisory lock on ``PATH.lock`` (flock), released when the process ends."""
+#: Never follow a symbolic link when opening a lock file (0 where the flag does not exist).
+_O_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 
-    def __init__(self, db_path: Path, elsewhere: str = DEFAULT_ELSEWHERE) -> None:
+
+class _Lock:
+    """Exclusive advisory lock on ``PATH.lock`` (flock), released when the process ends.
+
+    ``db_path`` is the study file with symbolic links resolved (SQLite keeps its ``-wal``
+    and ``-shm`` files next to the real file, so the lock lives there too); ``shown`` is
+    the path as the user gave it, for messages. The lock file is opened without following
+    a symbolic link (``O_NOFOLLOW``): a link, a directory, a special file or a file with
+    other hard links at ``PATH.lock`` is refused, so taking the lock never truncates a
+    file elsewhere.
+    """
+
+    def __init__(self, db_path: Path, elsewhere: str = DEFAULT_ELSEWHERE, shown: str | None = None) -> None:
         self.path = db_path.with_name(db_path.name + ".lock")
         self.elsewhere = elsewhere
+        self.shown = str(db_path) if shown is None else shown
+        # Messages name the lock file as the user would: next to the path they gave,
+        # unless that path is a link (the lock then lives next to the real file).
+        self.shown_lock = str(self.path) if Path(self.shown).is_symlink() else f"{self.shown}.lock"
         self._fd: int | None = None
+
+    def _refuse(self, problem: str) -> StudyError:
+        return StudyError(
+            f"cannot create lock file {self.shown_lock!r}: {problem}; remove it or choose {self.elsewhere}"
+        )
+
+    def _open(self, flags: int) -> int:
+        if self.path.is_symlink():
+            raise self._refuse("it is a symbolic link (flexjoint does not follow it)")
+        try:
+            fd = os.open(self.path, flags | _O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            if isinstance(exc, FileExistsError):
+                raise
+            if exc.errno == errno.ELOOP:  # became a link after the check above
+                raise self._refuse("it is a symbolic link (flexjoint does not follow it)") from None
+            raise self._refuse(str(exc.strerror or exc)) from None
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink > 1:
+            os.close(fd)
+            what = "not a regular file" if not stat.S_ISREG(st.st_mode) else "it has other hard links"
+            raise self._refuse(what)
+        return fd
 
     def acquire(self) -> None:
         try:
@@ -157,10 +202,7 @@ class _Lock:
             self._acquire_excl()
             return
         while True:
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            except OSError as exc:
-                raise StudyError(f"cannot create lock file {str(self.path)!r}: {exc.strerror}") from None
+            fd = self._open(os.O_RDWR | os.O_CREAT)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -170,12 +212,12 @@ class _Lock:
                 os.close(fd)
                 who = f" (pid {holder})" if holder else ""
                 raise StudyError(
-                    f"study {str(self.path)[:-5]!r} is open in another process{who}; "
+                    f"study {self.shown!r} is open in another process{who}; "
                     f"wait for it to finish or use {self.elsewhere}"
                 ) from None
             # The holder may have removed the file between our open and flock; retry then.
             try:
-                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+                same = os.fstat(fd).st_ino == os.stat(self.path, follow_symlinks=False).st_ino
             except FileNotFoundError:
                 same = False
             if same:
@@ -187,7 +229,7 @@ class _Lock:
 
     def _acquire_excl(self) -> None:  # pragma: no cover - non-POSIX fallback
         try:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+            fd = self._open(os.O_RDWR | os.O_CREAT | os.O_EXCL)
         except FileExistsError:
             raise StudyError(
                 f"study lock {str(self.path)!r} exists: another process has the study open "
@@ -376,24 +418,31 @@ class StudyResult:
             raise StudyError("the study has no episode that did not diverge; no gains to write")
         return spec.to_toml()
 
-    def to_csv(self, path: str | Path) -> Path:
-        """One row per episode: index, free parameters, costs, flags, seed, times, best so far."""
+    def to_csv(self, path: str | Path, timing: bool = False) -> Path:
+        """One row per episode: index, free parameters, costs, flags, seed, best so far.
+
+        The file is the same bytes for the same study (the measured durations differ from
+        run to run, so they are left out); ``timing=True`` adds the per-episode columns
+        ``wall_time_s, sim_time_s, tuner_time_s`` before ``best_so_far``.
+        """
         p = Path(path)
         names = self.space.names
         best = self.best_so_far
         unstable = self.unstable
+        times = ["wall_time_s", "sim_time_s", "tuner_time_s"] if timing else []
         with p.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["episode", *names, "cost", "objective", "diverged", "stable", "unstable",
-                        "seed", "wall_time_s", "sim_time_s", "tuner_time_s", "best_so_far"])
+                        "seed", *times, "best_so_far"])
             for i, prm in enumerate(self.params):
+                measured = ([repr(float(self.wall_time[i])), repr(float(self.sim_time[i])),
+                             repr(float(self.tuner_time[i]))] if timing else [])
                 w.writerow([
                     i, *(repr(prm[n]) for n in names),
                     repr(float(self.cost[i])) if math.isfinite(self.cost[i]) else "",
                     repr(float(self.objective[i])), int(self.diverged[i]),
                     "" if self.stable is None else int(self.stable[i]), int(unstable[i]),
-                    int(self.seeds[i]), repr(float(self.wall_time[i])),
-                    repr(float(self.sim_time[i])), repr(float(self.tuner_time[i])),
+                    int(self.seeds[i]), *measured,
                     repr(float(best[i])) if math.isfinite(best[i]) else "",
                 ])
         return p
@@ -633,10 +682,10 @@ def load_study(path: str | Path, *, stability: bool = True) -> StudyResult:
     return _build_result(d, trials, n, path=str(p), interrupted=False, stability=stability)
 
 
-def export_csv(study: str | Path | StudyResult, csv_path: str | Path) -> Path:
+def export_csv(study: str | Path | StudyResult, csv_path: str | Path, *, timing: bool = False) -> Path:
     """Write a study's episodes as CSV (see :meth:`StudyResult.to_csv`)."""
     res = study if isinstance(study, StudyResult) else load_study(study)
-    return res.to_csv(csv_path)
+    return res.to_csv(csv_path, timing=timing)
 
 
 # ----------------------------------------------------------------------- study
@@ -705,6 +754,20 @@ class Study:
     ) -> None:
         if not isinstance(space, SearchSpace):
             raise ConfigError(f"a study needs a SearchSpace, got {type(space).__name__}")
+        if path is not None and not (isinstance(path, str) or (
+                isinstance(path, os.PathLike) and isinstance(os.fspath(path), str))):
+            raise ConfigError(
+                f"study path must be a file path (str or pathlib.Path) or None for an in-memory study, "
+                f"got {type(path).__name__} {path!r}"
+            )
+        if path is not None and "\x00" in os.fspath(path):
+            raise ConfigError(f"study path {os.fspath(path)!r} contains a NUL byte; give a file path")
+        if tuner_options is not None and not (
+                isinstance(tuner_options, Mapping) and all(isinstance(k, str) for k in tuner_options)):
+            raise ConfigError(
+                "tuner_options must be a mapping of option names (str) to values, e.g. {'kappa': 2.0}; "
+                f"got {type(tuner_options).__name__} {tuner_options!r}"
+            )
         self.seed = check_study_seed(seed)
         budget = check_count("budget", budget, MAX_BUDGET)
         repeats = check_count("repeats", repeats, MAX_REPEATS)
@@ -736,16 +799,43 @@ class Study:
     def _config_dict(self) -> dict[str, Any]:
         return {**self.objective.to_dict(), "repeats": self.repeats, "noise": self.noise}
 
+    def _real_path(self) -> Path:
+        """The study file with symbolic links resolved, after checking what is there.
+
+        A study path that is a symbolic link to an existing file is followed (the user
+        named it); the file behind it is then checked like any other, so a foreign or
+        empty target is refused unchanged. A link to nothing is refused.
+        """
+        path = self.path
+        assert path is not None
+        shown = repr(str(path))
+        if path.is_symlink() and not path.exists():
+            raise StudyError(
+                f"study path {shown} is a symbolic link to a missing file ({os.readlink(path)!r}); "
+                f"remove the link or choose {self.elsewhere}"
+            )
+        real = Path(os.path.realpath(path))
+        if real.is_dir():
+            raise StudyError(f"study path {shown} is a directory; give a file path")
+        if not path.parent.is_dir():
+            raise StudyError(f"directory of study path {shown} does not exist")
+        if real.exists():
+            if not real.is_file():
+                raise StudyError(f"study path {shown} is not a regular file; choose {self.elsewhere}")
+            if real.stat().st_size == 0:
+                raise StudyError(
+                    f"study file {shown} exists but is empty, not a flexjoint study; "
+                    f"delete it or choose {self.elsewhere}"
+                )
+        return real
+
     def _open(self) -> None:
+        real: Path | None = None
         if self.path is not None:
-            if self.path.is_dir():
-                raise StudyError(f"study path {str(self.path)!r} is a directory; give a file path")
-            if not self.path.parent.is_dir():
-                raise StudyError(f"directory of study path {str(self.path)!r} does not exist")
-            self._lock = _Lock(self.path, self.elsewhere)
+            real = self._real_path()
+            self._lock = _Lock(real, self.elsewhere, shown=str(self.path))
             self._lock.acquire()
         try:
-            self._conn = _connect(self.path, elsewhere=self.elsewhere)
             mine = {
                 "controller": self.space.controller,
                 "space": json.loads(self.space.to_json()),
@@ -754,6 +844,9 @@ class Study:
                 "seed": self.seed,
                 "config": json.loads(_dumps(self._config_dict())),
             }
+            if real is not None and not os.path.lexists(real):
+                self._create_file(real, mine)
+            self._conn = _connect(self.path, elsewhere=self.elsewhere)
             stored = _read_definition(self._conn, self._where, self.elsewhere)
             if stored is None and _has_trials(self._conn):
                 raise StudyError(
@@ -776,8 +869,44 @@ class Study:
             self.close()
             raise
 
-    def _create(self, mine: Mapping[str, Any]) -> None:
-        conn = self._conn
+    def _create_file(self, real: Path, mine: Mapping[str, Any]) -> None:
+        """Create a new study file with its definition in one step.
+
+        The study is written to a hidden temporary file next to ``real`` and linked into
+        place only when complete, so a process killed at any moment never leaves an empty
+        or half-made file at the study path (an empty file there is refused as foreign).
+        """
+        tmp = real.with_name(f".{real.name}.{os.getpid()}.new")
+        try:
+            os.close(os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW, 0o644))
+        except OSError as exc:
+            raise StudyError(
+                f"cannot create study {self._where}: {exc.strerror or exc}; choose {self.elsewhere}"
+            ) from None
+        try:
+            conn = sqlite3.connect(str(tmp), isolation_level=None)
+            try:
+                conn.execute("PRAGMA journal_mode=OFF")  # a temporary file: no journal beside it
+                self._create(mine, conn)
+            finally:
+                conn.close()
+            try:
+                os.link(tmp, real)  # never replaces a file that appeared meanwhile
+            except FileExistsError:
+                pass  # created by someone else since the check: opened and checked as usual
+            except OSError:  # no hard links on this file system
+                if not os.path.lexists(real):
+                    os.rename(tmp, real)
+        except OSError as exc:
+            raise StudyError(
+                f"cannot create study {self._where}: {exc.strerror or exc}; choose {self.elsewhere}"
+            ) from None
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+    def _create(self, mine: Mapping[str, Any], conn: sqlite3.Connection | None = None) -> None:
+        conn = self._conn if conn is None else conn
         if conn is None:  # pragma: no cover
             raise StudyError("study is closed")
         try:
