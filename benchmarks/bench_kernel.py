@@ -17,7 +17,9 @@ steps, uniform ±10 rad/s² disturbance redrawn every Euler step, a new seed per
    (:func:`numpy_array_episode`). The speed-up target is checked against the faster of
    the two.
 5. ``batch 1 thread`` / ``batch N threads`` — ``run_batch`` (parallel) over B = 4096
-   episodes with ``numba.set_num_threads(1)`` and ``(N)``.
+   episodes with ``numba.set_num_threads(1)`` and ``(N)``, best of 7 runs each: on this
+   virtual machine the time of a two-thread batch varies by ±10 % from one moment to
+   the next.
 
 Run from the repository root::
 
@@ -201,20 +203,26 @@ def time_numpy_array_loop(oracle, episodes: int) -> tuple[float, float]:
     return per, err
 
 
-def time_batch(B: int, threads: int, repeats: int) -> tuple[float, float]:
-    """Best wall time of a parallel batch and the process CPU time / wall time of that run."""
+def time_batches(B: int, thread_counts: tuple[int, ...], repeats: int) -> list[tuple[float, float]]:
+    """Best wall time of a parallel batch per thread count, and CPU time / wall time of that run.
+
+    Each thread count is timed in its own block of ``repeats`` runs after one warm-up run
+    (alternating them lets OpenMP's spinning idle worker steal time from the one-thread
+    runs); the best run of each block is kept.
+    """
     batch = Packed(B)
-    numba.set_num_threads(threads)
+    best = [(math.inf, math.nan) for _ in thread_counts]
     try:
-        batch.run(run_batch)  # warm the thread pool
-        best, usage = math.inf, math.nan
-        for _ in range(repeats):
-            c0, w0 = time.process_time(), time.perf_counter()
-            batch.run(run_batch)
-            wall = time.perf_counter() - w0
-            if wall < best:
-                best, usage = wall, (time.process_time() - c0) / wall
-        return best, usage
+        for k, threads in enumerate(thread_counts):
+            numba.set_num_threads(threads)
+            batch.run(run_batch)  # warm the thread pool
+            for _ in range(repeats):
+                c0, w0 = time.process_time(), time.perf_counter()
+                batch.run(run_batch)
+                wall = time.perf_counter() - w0
+                if wall < best[k][0]:
+                    best[k] = (wall, (time.process_time() - c0) / wall)
+        return best
     finally:
         numba.set_num_threads(1)
 
@@ -230,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     calls, repeats = (200, 3) if quick else (2000, 7)
     fe_calls = 50 if quick else 500
     numpy_episodes = 3 if quick else 20
-    batch_repeats = 1 if quick else 3
+    batch_repeats = 2 if quick else 7
     B = min(args.batch, 512) if quick else args.batch
 
     numba.set_num_threads(1)
@@ -247,8 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     serial = best_of(batch_repeats, lambda: serial_batch.run(run_batch_serial)) / B
     numpy_loop, numpy_err = time_numpy_loop(oracle, numpy_episodes)
     array_loop, array_err = time_numpy_array_loop(oracle, max(2, numpy_episodes // 4))
-    one_thread, usage_1 = time_batch(B, 1, batch_repeats)
-    n_thread, usage_n = time_batch(B, args.threads, batch_repeats)
+    (one_thread, usage_1), (n_thread, usage_n) = time_batches(B, (1, args.threads), batch_repeats)
 
     us = 1e6
     rows = [
