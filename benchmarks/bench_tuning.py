@@ -10,7 +10,9 @@ Run::
    (median and range), next to random search.
 3. The ``de`` global reference: differential evolution with a large budget, the best
    cost the SPEC.md §5 box holds for ``pd-pd``, and its gains.
-4. The whole paper protocol (5 studies × 150 episodes, two worker processes).
+4. The whole paper protocol (5 studies × 150 episodes, ``default_workers()`` processes)
+   with the paper tuner, then the paper and default tuners' protocols in one pool (what
+   ``flexjoint reproduce`` runs).
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from flexjoint.tuning import default_space, run_study, tune_paper_protocol
+from flexjoint.tuning import DEFAULT_TUNER, default_space, run_study, tune_protocols
+from flexjoint.tuning.pipelines import default_workers
 
 
 def _study(args: tuple[str, str, int, int, str]) -> dict[str, Any]:
@@ -53,7 +56,8 @@ def _stats(values: list[float]) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 seeds, shorter DE reference, no protocol")
-    ap.add_argument("--output", default=None, help="write the figures as JSON here")
+    ap.add_argument("--output", default=None,
+                    help="write the figures as JSON here (merged into the file if it exists)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-protocol", action="store_true")
     ap.add_argument("--parts", default="1234", help="which parts to run, e.g. 34")
@@ -109,22 +113,34 @@ def main() -> None:
             ref += [{k: v for k, v in r.items() if k != "best_so_far"} for r in res]
     out["de_reference"] = ref
 
-    # 4. the whole protocol
+    # 4. the whole protocol: the paper's tuner alone, then paper + default tuner in one pool
+    #    (what `flexjoint reproduce` runs), both without disturbance, seed 0
     if "4" in ns.parts and not (ns.quick or ns.skip_protocol):
-        for parallel in (True,):
-            p = tune_paper_protocol(budget=150, parallel=parallel)
-            out[f"protocol_parallel={parallel}"] = {
-                "wall_time_s": p.wall_time_s, "sim_time_s": p.sim_time_s,
-                "tuner_time_s": p.tuner_time_s,
-                "best_cost": {k: v.best_cost for k, v in p.studies.items()},
-                "tuner_time_by_study": {k: v.tuner_time_s for k, v in p.studies.items()},
-            }
-            print(f"[4] protocol parallel={parallel}: wall {p.wall_time_s:.1f} s, sim "
-                  f"{p.sim_time_s:.2f} s, tuner {p.tuner_time_s:.1f} s; "
-                  + ", ".join(f"{k} {v.best_cost:.4f}" for k, v in p.studies.items()), flush=True)
+        runs = {"paper": tune_protocols(["paper"], budget=150)}
+        runs["paper+" + DEFAULT_TUNER] = tune_protocols(["paper", DEFAULT_TUNER], budget=150)
+        for label, protocols in runs.items():
+            wall = max(p.wall_time_s for p in protocols.values())
+            entry = {"wall_time_s": wall, "workers": default_workers(), "tuners": {}}
+            for tuner, p in protocols.items():
+                entry["tuners"][tuner] = {
+                    "wall_time_s": p.wall_time_s, "sim_time_s": p.sim_time_s,
+                    "tuner_time_s": p.tuner_time_s,
+                    "best_cost": {k: v.best_cost for k, v in p.studies.items()},
+                    "tuner_time_by_study": {k: v.tuner_time_s for k, v in p.studies.items()},
+                }
+                print(f"[4] protocol {label}: {tuner} done after {p.wall_time_s:.1f} s, sim "
+                      f"{p.sim_time_s:.2f} s, tuner {p.tuner_time_s:.1f} s (summed); "
+                      + ", ".join(f"{k} {v.tuner_time_s:.0f} s" for k, v in p.studies.items()), flush=True)
+            out[f"protocol {label}"] = entry
     if ns.output:
+        merged: dict[str, Any] = {}
+        if os.path.exists(ns.output):  # keep the parts not rerun this time
+            with open(ns.output, encoding="utf-8") as fh:
+                merged = json.load(fh)
+            merged.pop("protocol_parallel=True", None)  # the old layout of part 4
+        merged.update({k: v for k, v in out.items() if v or k not in merged})
         with open(ns.output, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2, default=float)
+            json.dump(merged, fh, indent=2, default=float)
 
 
 if __name__ == "__main__":

@@ -161,17 +161,17 @@ _PRIORITY = {"stage1": 0, "stage2": 1, "fuzzy-pd": 2, "pd-fuzzy": 3, "single-pd"
 
 
 def default_workers() -> int:
-    """Worker processes for parallel protocols: one more than the CPUs, at least 2.
+    """Worker processes for parallel protocols: one per CPU, at least 2.
 
-    The studies are single-threaded (BLAS pinned to one thread) and of unequal length,
-    and three of them wait for stage 1. One process more than there are cores lets the
-    operating system share the cores among the three stage-2 studies instead of
-    leaving one core idle while the third waits (measured on 2 cores: ``reproduce``
-    about 15 % faster than with 2 workers).
+    The studies are single-threaded (BLAS pinned to one thread). One more process than
+    cores (so that the three stage-2 studies could share the cores) was measured slower
+    on this 2-core machine: paper + safe-bo protocols, 150 episodes, uniform disturbance,
+    172.6 s with 2 workers against 183.9 s with 3 (the extra process slows stage 1, which
+    everything waits for).
     """
     import os
 
-    return max(2, (os.cpu_count() or 1) + 1)
+    return max(2, os.cpu_count() or 1)
 
 
 def _run_dag(
