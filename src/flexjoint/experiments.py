@@ -283,8 +283,9 @@ def _better_tuning_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]
             labels.append(f"{'fuzzyPD' if n == 'fuzzy-fuzzy' else 'PD'} — {SET_TITLES[key]}")
     return run.fig(plot_comparison(
         trajs, "x1", run.out / "better_tuning_x1", ylabel="link angle $x_1$ (rad)", reference=True,
-        labels=labels, title="step response without disturbance: published vs reproduced vs flexjoint",
-        formats=("png", "svg"),
+        labels=labels,
+        title="step response without disturbance (first 2 s of 10): published vs reproduced vs flexjoint",
+        formats=("png", "svg"), xlim=(0.0, 2.0),
     ))
 
 

@@ -92,12 +92,13 @@ def plot_trajectory(traj: Trajectory, path: str | Path, formats: Sequence[str] =
 def plot_comparison(
     trajs: Sequence[Trajectory], signal: str, path: str | Path, *, ylabel: str,
     title: str, formats: Sequence[str] = ("png",), reference: bool = False,
-    labels: Sequence[str] | None = None,
+    labels: Sequence[str] | None = None, xlim: tuple[float, float] | None = None,
 ) -> list[Path]:
     """One signal of several trajectories on one axis.
 
     ``signal`` is a state (``x1`` … ``x4``, drawn on the integration grid) or a
     per-control-step signal (``u``, ``e1``, ``x3d``, ``dkp1`` …, drawn as held steps).
+    ``xlim`` (s) shows only that time window (e.g. the transient of a step).
     """
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6))
@@ -116,6 +117,8 @@ def plot_comparison(
     ax.set_xlabel("time t (s)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
+    if xlim is not None:
+        ax.set_xlim(*xlim)
     ax.grid(alpha=0.3)
     ax.legend(loc="best")
     return save_figure(fig, path, formats)
