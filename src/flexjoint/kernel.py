@@ -39,6 +39,8 @@ __all__ = ["EXACT_ATOL", "EXACT_RTOL", "INTEGRATORS", "N_CONTROL_SIGNALS", "inte
 #: and ``exact``, the exact zero-order-hold response (each ``dt`` interval, with ``u`` and
 #: ``d`` held, integrated by adaptive Dormand–Prince 5(4) to :data:`EXACT_RTOL`).
 INTEGRATORS: tuple[str, ...] = ("euler", "rk4", "exact")
+#: Kernel index of the ``exact`` integrator (compiled as its own episode loop).
+_EXACT = INTEGRATORS.index("exact")
 #: Relative and absolute local tolerances of the ``exact`` integrator.
 EXACT_RTOL = 1e-10
 EXACT_ATOL = 1e-12
@@ -154,7 +156,7 @@ def _step_any(
     p: NDArray[np.float64], dt: float, integrator: int,
 ) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
     """Any integrator by index (the per-step API; the batch kernel specializes instead)."""
-    if integrator == 2:
+    if integrator == _EXACT:
         return _exact_step(x1, x2, x3, x4, u, d1, d2, p, dt)
     return _step(x1, x2, x3, x4, u, d1, d2, p, dt, integrator)
 
@@ -332,7 +334,7 @@ def _episode_into(
     """Run episode ``b`` of a batch and store its outputs (shared by both batch kernels)."""
     i = np.int64(b)  # a prange index may arrive unsigned; keep every index signed
     r = i * np.int64(1 if record else 0)
-    if integrator == 2:
+    if integrator == _EXACT:
         c, dv, nd, ns = _episode_exact(
             modes[i], gains[i], plants[i], dom, x0[i], seeds[i], ref, dist,
             dt, spc, n_control, integrator, limit, record, rec_x[r], rec_c[r], rec_d[r], final[i],

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import check_keys, positive, read_toml_file
-from .errors import ConfigError, ParameterError
+from .errors import ParameterError
 
 __all__ = ["PLANT_FIELDS", "PlantParams", "dynamics", "load_plant", "plant_rhs"]
 
@@ -97,10 +97,6 @@ class PlantParams:
         check_keys(where, data, PLANT_FIELDS)
         return cls(**dict(data))
 
-    def to_toml(self) -> str:
-        """The parameters as a TOML table body, the format :func:`load_plant` reads."""
-        return "".join(f"{name} = {getattr(self, name)!r}\n" for name in PLANT_FIELDS)
-
     def replace(self, **changes: float) -> PlantParams:
         """Return a copy with some parameters changed (validated)."""
         check_keys("PlantParams.replace", changes, PLANT_FIELDS)
@@ -127,9 +123,7 @@ def load_plant(source: str | Path) -> PlantParams:
     where = f"plant file {str(path)!r}"
     try:
         return PlantParams.from_mapping(data, where=where)
-    except ConfigError:
-        raise
-    except ParameterError as exc:
+    except ParameterError as exc:  # unknown keys are a ConfigError and pass through
         raise ParameterError(f"{where}: {exc}") from None
 
 

@@ -253,8 +253,6 @@ class _Protocol:
     directory: Path | None
     kwargs: dict[str, Any]
     settings: dict[str, Any]
-    budget: int
-    stage2_budget: int
     progress: bool
     studies: dict[str, StudyResult] = field(default_factory=dict)
     skipped: dict[str, str] = field(default_factory=dict)
@@ -359,8 +357,7 @@ def tune_protocols(
             "tuner_options": dict(tuner_options or {}),
             "study_dir": None if directory is None else str(directory),
         }
-        protocols.append(_Protocol(tuner, i, directory, kwargs, settings, budget,
-                                   stage2_budget or budget, progress))
+        protocols.append(_Protocol(tuner, i, directory, kwargs, settings, progress))
 
     def follow(job: dict[str, Any], res: StudyResult | None, refusal: str | None) -> list[dict[str, Any]]:
         proto = protocols[job["protocol"]]
@@ -378,7 +375,7 @@ def tune_protocols(
         if gains is None:
             proto.error = "stage 1 found no gains that do not diverge; raise the budget or change the seed"
             return []
-        return [proto.job(n, flr_space(STUDY_CONTROLLERS[n], gains), proto.stage2_budget)
+        return [proto.job(n, flr_space(STUDY_CONTROLLERS[n], gains), stage2_budget or budget)
                 for n in ("stage2", "fuzzy-pd", "pd-fuzzy")]
 
     initial = [job for proto in protocols

@@ -799,15 +799,13 @@ class Study:
     def _config_dict(self) -> dict[str, Any]:
         return {**self.objective.to_dict(), "repeats": self.repeats, "noise": self.noise}
 
-    def _real_path(self) -> Path:
+    def _real_path(self, path: Path) -> Path:
         """The study file with symbolic links resolved, after checking what is there.
 
         A study path that is a symbolic link to an existing file is followed (the user
         named it); the file behind it is then checked like any other, so a foreign or
         empty target is refused unchanged. A link to nothing is refused.
         """
-        path = self.path
-        assert path is not None
         shown = repr(str(path))
         if path.is_symlink() and not path.exists():
             raise StudyError(
@@ -832,7 +830,7 @@ class Study:
     def _open(self) -> None:
         real: Path | None = None
         if self.path is not None:
-            real = self._real_path()
+            real = self._real_path(self.path)
             self._lock = _Lock(real, self.elsewhere, shown=str(self.path))
             self._lock.acquire()
         try:
@@ -879,7 +877,7 @@ class Study:
         tmp = real.with_name(f".{real.name}.{os.getpid()}.new")
         try:
             os.close(os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL | _O_NOFOLLOW, 0o644))
-        except OSError as exc:
+        except OSError as exc:  # the temporary name is taken: leave it alone
             raise StudyError(
                 f"cannot create study {self._where}: {exc.strerror or exc}; choose {self.elsewhere}"
             ) from None
