@@ -470,15 +470,16 @@ def test_rk4_nearly_conserves_energy():
     assert np.max(np.abs(momentum)) < 1e-9
 
 
-# ---- the serial and parallel batch kernels must stay distinct -------------------------
+# ---- each specialization of the one loop source has its own cache entry ----------------
 
 def _cache_index(dispatcher) -> str | None:
     cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
     return getattr(cache_file, "_index_path", None)
 
 
-def test_serial_and_parallel_kernels_do_not_share_a_cache_entry():
-    from flexjoint.kernel import run_batch, run_batch_serial
+def test_specializations_do_not_share_a_cache_entry():
+    from flexjoint.controllers import CASCADE
+    from flexjoint.kernel import SINGLE_LINK, compiled_kernel
 
-    a, b = _cache_index(run_batch), _cache_index(run_batch_serial)
-    assert a is None or b is None or a != b
+    paths = [_cache_index(compiled_kernel(SINGLE_LINK, CASCADE, name)) for name in ("euler", "rk4", "exact")]
+    assert None not in paths and len(set(paths)) == 3

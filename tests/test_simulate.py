@@ -19,7 +19,7 @@ from flexjoint import (
     simulate_batch,
 )
 from flexjoint.errors import ConfigError, ParameterError
-from flexjoint.kernel import CONTROL_SIGNALS
+from flexjoint.simulate import CONTROL_SIGNALS
 
 
 def _euler_step(x, u, p: PlantParams):

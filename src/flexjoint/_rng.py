@@ -13,6 +13,7 @@ in the caller's local variables, so the kernel keeps it in registers.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba
@@ -22,7 +23,15 @@ from numba import types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
-__all__ = ["pcg64_doubles", "pcg64_draw", "pcg64_seed"]
+__all__ = [
+    "NOISE_KEY", "RANDOMIZE_KEY", "normal_pair", "pcg64_doubles", "pcg64_doubles_key", "pcg64_draw",
+    "pcg64_seed", "pcg64_seed_key",
+]
+
+#: Spawn key of an episode's sensor-noise stream: ``SeedSequence(seed, spawn_key=(1,))``.
+NOISE_KEY = 1
+#: Spawn key of an episode's plant-randomization stream: ``SeedSequence(seed, spawn_key=(2,))``.
+RANDOMIZE_KEY = 2
 
 _M32 = np.uint64(0xFFFFFFFF)
 _S32 = np.uint64(32)
@@ -108,9 +117,16 @@ def _advance(
 
 
 @numba.njit(cache=True, nogil=True)
-def pcg64_seed(seed: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64, np.uint64]:  # pragma: no cover
-    """State ``(state_hi, state_lo, inc_hi, inc_lo)`` of ``numpy.random.default_rng(seed)``."""
-    # SeedSequence(seed): entropy as little-endian 32-bit words ([0] for seed 0).
+def pcg64_seed_key(
+    seed: np.uint64, key: np.uint64, has_key: bool
+) -> tuple[np.uint64, np.uint64, np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """State of ``Generator(PCG64(SeedSequence(seed, spawn_key=(key,) if has_key else ())))``.
+
+    ``SeedSequence`` assembles its entropy as the seed's little-endian 32-bit words (padded
+    with zeros to the pool size of four words when a spawn key is given) followed by the
+    spawn key's words, hashes the first four into the pool, mixes the pool, then mixes each
+    remaining word into every pool word. ``key`` must be below 2**32 (one word).
+    """
     words = np.zeros(2, dtype=np.uint64)
     words[0] = seed & _M32
     words[1] = seed >> _S32
@@ -124,6 +140,10 @@ def pcg64_seed(seed: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64, np.uin
             if i_src != i_dst:
                 v, h = _hashmix(pool[i_src], h)
                 pool[i_dst] = _mix(pool[i_dst], v)
+    if has_key:
+        for i_dst in range(4):
+            v, h = _hashmix(key & _M32, h)
+            pool[i_dst] = _mix(pool[i_dst], v)
     # generate_state(4, uint64): 8 32-bit words, paired little-endian.
     out = np.zeros(8, dtype=np.uint64)
     hb = _INIT_B
@@ -147,6 +167,12 @@ def pcg64_seed(seed: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64, np.uin
     return sh, sl, ih, il
 
 
+@numba.njit(cache=True, nogil=True)
+def pcg64_seed(seed: np.uint64) -> tuple[np.uint64, np.uint64, np.uint64, np.uint64]:  # pragma: no cover
+    """State ``(state_hi, state_lo, inc_hi, inc_lo)`` of ``numpy.random.default_rng(seed)``."""
+    return pcg64_seed_key(seed, _ZERO, False)
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def pcg64_draw(
     sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
@@ -160,6 +186,40 @@ def pcg64_draw(
     rot = sh >> _S58
     out = (v >> rot) | (v << ((_C64 - rot) & _C63))
     return sh, sl, float(out >> _S11) * _INV53
+
+
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def normal_pair(
+    sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
+) -> tuple[np.uint64, np.uint64, float, float]:  # pragma: no cover - compiled
+    """Two independent standard normal draws by Marsaglia's polar method.
+
+    Repeatedly takes the next two ``random()`` doubles ``r1, r2``, sets ``v1 = 2 r1 - 1``,
+    ``v2 = 2 r2 - 1`` and ``s = v1² + v2²`` until ``0 < s < 1``; then
+    ``f = sqrt(-2 log(s) / s)`` and the draws are ``(v1 f, v2 f)``. No trigonometric
+    function is needed (about 1.27 pairs of doubles per pair of normals).
+    """
+    while True:
+        sh, sl, r1 = pcg64_draw(sh, sl, ih, il)
+        sh, sl, r2 = pcg64_draw(sh, sl, ih, il)
+        v1 = 2.0 * r1 - 1.0
+        v2 = 2.0 * r2 - 1.0
+        s = v1 * v1 + v2 * v2
+        if 0.0 < s < 1.0:
+            f = math.sqrt(-2.0 * math.log(s) / s)
+            return sh, sl, v1 * f, v2 * f
+
+
+@numba.njit(cache=True)
+def pcg64_doubles_key(
+    seed: np.uint64, key: np.uint64, has_key: bool, n: int
+) -> NDArray[np.float64]:  # pragma: no cover
+    """The first ``n`` doubles of ``Generator(PCG64(SeedSequence(seed, spawn_key=(key,))))`` (tests)."""
+    sh, sl, ih, il = pcg64_seed_key(seed, key, has_key)
+    out = np.empty(n)
+    for i in range(n):
+        sh, sl, out[i] = pcg64_draw(sh, sl, ih, il)
+    return out
 
 
 @numba.njit(cache=True)

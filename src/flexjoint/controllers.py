@@ -24,10 +24,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_real, check_keys, read_toml_file
 from .errors import ConfigError, ParameterError
+from .families import ControllerFamily, register_controller_family
 from .fuzzy import DE_DOMAIN, E_DOMAIN, flr_scalar
+from .integrators import rebind
 from .plant import PlantParams
 
 __all__ = [
+    "CASCADE",
     "CONTROLLERS",
     "GAIN_FIELDS",
     "ControlOutput",
@@ -417,3 +420,42 @@ def control(
     )
     return ControlOutput(*(float(v) for v in res))
 
+
+
+#: Signals the cascade family records per control step (``x3d`` is NaN for ``single-pd``).
+CASCADE_SIGNALS: tuple[str, ...] = ("x3d", "dkp1", "dkd1", "dkp2", "dkd2")
+
+
+# The batch kernel inlines its whole control step (a call with array arguments, or an inlined
+# function that itself calls one, costs the episode about 25 %): inline copies of the one
+# source of the regulator and of the law.
+_flr_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(
+    rebind(flr_scalar.py_func, "_flr_inline"))
+_control_law_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(
+    rebind(control_law.py_func, "_control_law_inline", flr_scalar=_flr_inline))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def cascade_law(
+    variant: int, xm: NDArray[np.float64], r: NDArray[np.float64], params: NDArray[np.float64],
+    model: NDArray[np.float64], aux: NDArray[np.float64], work: NDArray[np.float64],
+    u: NDArray[np.float64], sig: NDArray[np.float64],
+) -> None:  # pragma: no cover - compiled
+    """:func:`control_law` in the kernel's controller-family form (``aux`` = FLR domains)."""
+    uu, x3d, dkp1, dkd1, dkp2, dkd2 = _control_law_inline(
+        variant, xm[0], xm[1], xm[2], xm[3], r[0, 0], r[0, 1], params, model, aux
+    )
+    u[0] = uu
+    sig[0] = x3d
+    sig[1] = dkp1
+    sig[2] = dkd1
+    sig[3] = dkp2
+    sig[4] = dkd2
+
+
+#: The paper's controllers as one kernel family: variants in :data:`CONTROLLERS` order,
+#: parameters in :data:`GAIN_FIELDS` order, per-batch constants the FLR input domains.
+CASCADE = register_controller_family(ControllerFamily(
+    name="cascade", controllers=CONTROLLERS, param_names=GAIN_FIELDS, signal_names=CASCADE_SIGNALS,
+    law=cascade_law, pack=lambda spec: spec.to_array(),
+))

@@ -22,22 +22,18 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_real, positive
-from .controllers import (
-    CONTROLLERS,
-    GAIN_FIELDS,
-    N_GAINS,
-    ControllerSpec,
-    controller_mode,
-    fuzzy_domain_array,
-)
+from .controllers import CASCADE, GAIN_FIELDS, ControllerSpec, fuzzy_domain_array
 from .disturbances import Disturbance
 from .errors import ConfigError, ParameterError
+from .families import ControllerFamily, controller_family
 from .fuzzy import DE_DOMAIN, E_DOMAIN
-from .kernel import CONTROL_SIGNALS, INTEGRATORS, N_CONTROL_SIGNALS, run_batch, run_batch_serial
+from .integrators import INTEGRATORS
+from .kernel import SINGLE_LINK, BatchSettings, EpisodeInputs, EpisodeOutputs, compiled_kernel
 from .metrics import Metrics, compute_metrics
 from .plant import PLANT_FIELDS, PlantParams
 from .references import Reference
@@ -175,6 +171,18 @@ def _check_seeds(seeds: ArrayLike) -> NDArray[np.int64]:
     return arr.astype(np.int64)
 
 
+def _unpack(family: ControllerFamily, name: str, row: NDArray[np.float64]) -> Any:
+    """The controller object of one packed parameter row."""
+    if family is CASCADE:
+        flat = dict(zip(GAIN_FIELDS, row.tolist(), strict=True))
+        need = ControllerSpec.flat_fields(name)
+        return ControllerSpec.from_flat(name, {k: flat[k] for k in need})
+    unpack = getattr(family, "unpack", None)
+    if unpack is None:
+        raise ConfigError(f"controller family {family.name!r} cannot rebuild its controller objects")
+    return unpack(name, row)
+
+
 def _plants_array(plant: PlantParams | Sequence[PlantParams] | ArrayLike | None) -> NDArray[np.float64]:
     if plant is None:
         return PlantParams().to_array()[None, :]
@@ -252,8 +260,8 @@ class Trajectory:
         spc = self.config.steps_per_control
         n = self.t_control.size
         idx = np.minimum(np.arange(n) * spc, self.states.shape[0] - 1)
-        cols = ["t", "x1", "x2", "x3", "x4", *CONTROL_SIGNALS]
-        data = np.column_stack([self.t_control, self.states[idx]] + [self.signals[c] for c in CONTROL_SIGNALS])
+        cols = ["t", "x1", "x2", "x3", "x4", *self.signals]
+        data = np.column_stack([self.t_control, self.states[idx]] + list(self.signals.values()))
         return cols, data
 
     def to_csv(self, path: str | Path) -> Path:
@@ -329,7 +337,17 @@ class BatchResult:
         Last valid state.
     states, signals, disturbance_values : ndarray or None
         Recorded data (``record=True``): shapes (B, n_steps + 1, 4),
-        (B, n_control, 9) and (B, n_steps, 2).
+        (B, n_control, n_signals) (columns :data:`CONTROL_SIGNALS` for the paper's
+        controllers) and (B, n_steps, 2).
+    peak_torque, effort, energy : ndarray, shape (B,)
+        Applied torque: ``max |u|`` (N·m), ``∫ u² dt`` (N²·m²·s) and the motor's absolute
+        mechanical work ``∫ |u x4| dt`` (J), over the part of the episode that ran.
+    model_plants : ndarray, shape (B, 7)
+        The controller's own plant model of each episode (``plants`` is the simulated one).
+    scenario : Scenario
+        The real-machine scenario the batch ran.
+    family : str
+        The controller family.
     """
 
     cost: NDArray[np.float64]
@@ -348,6 +366,12 @@ class BatchResult:
     reference: Reference
     disturbance: Disturbance
     config: SimConfig
+    peak_torque: NDArray[np.float64] | None = None
+    effort: NDArray[np.float64] | None = None
+    energy: NDArray[np.float64] | None = None
+    model_plants: NDArray[np.float64] | None = None
+    scenario: Any = None
+    family: str = "cascade"
 
     def __len__(self) -> int:
         return int(self.cost.shape[0])
@@ -360,10 +384,10 @@ class BatchResult:
         nc = int(self.n_control_done[b])
         cfg = self.config
         name = self.controllers[b]
-        flat = dict(zip(GAIN_FIELDS, self.gains[b].tolist(), strict=True))
-        need = ControllerSpec.flat_fields(name)
-        spec = ControllerSpec.from_flat(name, {k: flat[k] for k in need})
-        sig = {c: self.signals[b, :nc, i].copy() for i, c in enumerate(CONTROL_SIGNALS)}
+        family = controller_family(name)
+        spec = _unpack(family, name, self.gains[b])
+        columns = PLANT_SIGNALS + family.signal_names
+        sig = {c: self.signals[b, :nc, i].copy() for i, c in enumerate(columns)}
         t: NDArray[np.float64] = np.arange(ns, dtype=np.float64) * cfg.dt
         t_control: NDArray[np.float64] = np.arange(nc, dtype=np.float64) * cfg.control_period
         plant = PlantParams(**dict(zip(PLANT_FIELDS, self.plants[b].tolist(), strict=True)))
@@ -387,6 +411,83 @@ class BatchResult:
 
 
 
+#: Per-control-step columns recorded for a one-joint plant, before the law's own signals:
+#: reference, its rate, link error, applied torque, commanded torque.
+PLANT_SIGNALS: tuple[str, ...] = ("x1d", "x1d_dot", "e1", "u", "u_cmd")
+#: Every per-control-step signal of the single link under the paper's controllers.
+CONTROL_SIGNALS: tuple[str, ...] = PLANT_SIGNALS + CASCADE.signal_names
+#: Below this many episodes a batch runs on the calling thread only.
+MIN_THREADED_BATCH = 16
+
+
+def _specs_to_family(
+    controller: str | ControllerSpec | Sequence[ControllerSpec], gains: ArrayLike | None,
+) -> tuple[ControllerFamily, list[str], NDArray[np.float64]]:
+    """Resolve the controller argument of :func:`simulate_batch` to one family, names and packed rows."""
+    if isinstance(controller, str):
+        family = controller_family(controller)
+        if gains is None:
+            raise ConfigError(f"controller {controller!r} given by name needs a gains array")
+        g = np.atleast_2d(_as_float_array("gains", gains))
+        names = [controller]
+    else:
+        if gains is not None:
+            raise ConfigError("give either a ControllerSpec or a controller name with gains, not both")
+        specs: list[Any] = [controller] if not isinstance(controller, Sequence) else list(controller)
+        if not specs or any(isinstance(sp, str) or not hasattr(sp, "name") for sp in specs):
+            raise ConfigError("controller must be a name, a ControllerSpec or a sequence of them")
+        families = {controller_family(sp.name).name for sp in specs}
+        if len(families) > 1:
+            raise ConfigError(
+                f"one batch runs one controller family; got {', '.join(sorted(families))} "
+                "(call simulate_batch once per family)"
+            )
+        family = controller_family(specs[0].name)
+        if family.pack is None:
+            raise ConfigError(f"controller family {family.name!r} cannot pack a spec")
+        names = [sp.name for sp in specs]
+        g = np.stack([np.asarray(family.pack(sp), dtype=np.float64) for sp in specs])
+    n_params = len(family.param_names)
+    if g.ndim != 2 or g.shape[1] != n_params:
+        raise ParameterError(f"gains must have shape (B, {n_params}), got {g.shape}")
+    if not np.all(np.isfinite(g)):
+        raise ParameterError("gains must be finite")
+    return family, names, g
+
+
+def _rows(arr: NDArray[Any], B: int, dtype: Any) -> NDArray[Any]:
+    """A fresh C-contiguous copy with leading axis ``B`` (or 1 when shared by every episode)."""
+    n = B if arr.shape[0] == B else 1
+    out: NDArray[Any] = np.array(np.broadcast_to(arr[:n] if n == 1 else arr, (n,) + arr.shape[1:]),
+                                 dtype=dtype, order="C")
+    return out
+
+
+def _run_threaded(run: Any, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutputs, threads: int) -> None:
+    """Run a batch in ``threads`` threads, each on contiguous chunks of episodes (the kernel releases the GIL)."""
+    B = out.cost.shape[0]
+    if threads <= 1 or B < MIN_THREADED_BATCH:
+        run(inp, cfg, out)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    n_chunks = min(B, 4 * threads)
+    bounds = np.linspace(0, B, n_chunks + 1).astype(np.int64)
+
+    def part(k: int) -> None:
+        a, b = int(bounds[k]), int(bounds[k + 1])
+        sl = slice(a, b)
+        run(
+            EpisodeInputs._make(f[sl] if f.shape[0] == B and B > 1 else f for f in inp),
+            cfg,
+            EpisodeOutputs._make(f[sl] if f.shape[0] == B else f for f in out),
+        )
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for fut in [pool.submit(part, k) for k in range(n_chunks)]:
+            fut.result()
+
+
 def simulate_batch(
     controller: str | ControllerSpec | Sequence[ControllerSpec],
     gains: ArrayLike | None = None,
@@ -395,64 +496,60 @@ def simulate_batch(
     x0: ArrayLike | None = None,
     seeds: ArrayLike = 0,
     reference: str | Reference = "step",
-    disturbance: str | Disturbance = "none",
+    disturbance: str | Disturbance | None = None,
     config: SimConfig | None = None,
     record: bool = False,
     parallel: bool = True,
+    scenario: Any = None,
 ) -> BatchResult:
     """Run a batch of episodes in the compiled kernel.
 
     Parameters
     ----------
     controller : str, ControllerSpec or sequence of ControllerSpec
-        A controller name (then ``gains`` is required), one spec, or one spec per episode.
-    gains : array_like, shape (B, 14) or (14,), optional
-        Packed gains in :data:`flexjoint.controllers.GAIN_FIELDS` order (with a name).
+        A controller name (then ``gains`` is required), one spec, or one spec per episode
+        (all of one controller family).
+    gains : array_like, shape (B, P) or (P,), optional
+        Packed parameters in the family's ``param_names`` order (with a name; for the
+        paper's controllers :data:`flexjoint.controllers.GAIN_FIELDS`).
     plant : PlantParams, sequence of PlantParams or array (B, 7), optional
-        Plant parameters (the paper's by default).
+        Parameters of the simulated plant (the paper's by default).
     x0 : array_like, shape (4,) or (B, 4), optional
         Initial states; zero by default.
     seeds : int or array_like of int, shape (B,)
-        Disturbance seeds in [0, 2**63 - 1] (episode ``b`` draws from
-        ``numpy.random.default_rng(seeds[b])``).
-    reference, disturbance : str or object
-        Reference and disturbance models.
+        Episode seeds in [0, 2**63 - 1] (episode ``b`` draws its disturbance from
+        ``numpy.random.default_rng(seeds[b])``; its sensor noise and plant randomization
+        from streams spawned from the same seed).
+    reference : str or Reference
+        Reference model.
+    disturbance : str, Disturbance or None
+        Disturbance model; ``None`` takes the scenario's (a tier brings the paper's uniform
+        disturbance), else ``"none"``.
     config : SimConfig, optional
         Time grid and integrator.
     record : bool
         Keep full trajectories (memory ``B × (n_steps + 1) × 4`` floats and more).
     parallel : bool
-        Spread episodes over Numba's threads (``numba.set_num_threads``).
+        Spread episodes over ``numba.get_num_threads()`` threads.
+    scenario : Scenario, str or None
+        Real-machine effects (torque and slew-rate limits, sensor noise, quantization,
+        input delay), the controller's own plant model and plant randomization
+        (:mod:`flexjoint.scenarios`); ``None`` for the ideal machine.
 
     Returns
     -------
     BatchResult
         ``B`` is the broadcast length of the per-episode inputs.
     """
+    from .scenarios import Scenario
+
     cfg = config or SimConfig()
     ref = Reference.from_name(reference)
+    scen = Scenario.from_name(scenario)
+    if disturbance is None:
+        disturbance = scen.disturbance if scen.disturbance is not None else "none"
     dist = Disturbance.from_name(disturbance)
-    if isinstance(controller, ControllerSpec):
-        names: list[str] = [controller.name]
-        g = controller.to_array()[None, :]
-        if gains is not None:
-            raise ConfigError("give either a ControllerSpec or a controller name with gains, not both")
-    elif isinstance(controller, str):
-        controller_mode(controller)
-        if gains is None:
-            raise ConfigError(f"controller {controller!r} given by name needs a gains array")
-        g = np.atleast_2d(_as_float_array("gains", gains))
-        names = [controller]
-    else:
-        specs = list(controller)
-        if not specs or not all(isinstance(s, ControllerSpec) for s in specs):
-            raise ConfigError("controller must be a name, a ControllerSpec or a sequence of them")
-        names = [s.name for s in specs]
-        g = np.stack([s.to_array() for s in specs])
-    if g.ndim != 2 or g.shape[1] != N_GAINS:
-        raise ParameterError(f"gains must have shape (B, {N_GAINS}), got {g.shape}")
-    if not np.all(np.isfinite(g)):
-        raise ParameterError("gains must be finite")
+    family, names, g = _specs_to_family(controller, gains)
     plants = _plants_array(plant)
     x0a = np.zeros((1, 4)) if x0 is None else np.atleast_2d(_as_float_array("x0", x0))
     if x0a.ndim != 2 or x0a.shape[1] != 4:
@@ -467,37 +564,50 @@ def simulate_batch(
     if len(lengths) > 1:
         raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(lengths)}")
     B = lengths.pop() if lengths else 1
-    modes = np.array([CONTROLLERS.index(n) for n in names], dtype=np.int64)
-    # Fresh, writable, C-contiguous copies: one compiled kernel signature for every call.
-    modes = np.array(np.broadcast_to(modes, (B,)), dtype=np.int64, order="C")
-    g = np.array(np.broadcast_to(g, (B, N_GAINS)), dtype=np.float64, order="C")
-    plants = np.array(np.broadcast_to(plants, (B, len(PLANT_FIELDS))), dtype=np.float64, order="C")
-    x0a = np.array(np.broadcast_to(x0a, (B, 4)), dtype=np.float64, order="C")
-    seed_arr = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
+    seed_b = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
+    true_plants, model_plants, effects = scen.pack(plants, seed_b, cfg)
+    variants = np.array([family.variant(n) for n in names], dtype=np.int64)
     names_b = tuple(names) if len(names) == B else tuple(names * B)
 
-    n_control, spc, n_steps = cfg.n_control, cfg.steps_per_control, cfg.n_steps
-    rb = B if record else 1
-    rec_x = np.zeros((rb, n_steps + 1 if record else 1, 4))
-    rec_c = np.zeros((rb, n_control if record else 1, N_CONTROL_SIGNALS))
-    rec_d = np.zeros((rb, n_steps if record else 1, 2))
-    cost = np.empty(B)
-    diverged = np.zeros(B, dtype=np.bool_)
-    n_done = np.zeros(B, dtype=np.int64)
-    n_states = np.zeros(B, dtype=np.int64)
-    final = np.empty((B, 4))
-    kernel = run_batch if parallel else run_batch_serial
-    kernel(
-        modes, g, plants, fuzzy_domain_array(cfg.e_domain, cfg.de_domain), x0a,
-        seed_arr.astype(np.uint64), ref.to_array(), dist.to_array(), cfg.dt, spc, n_control,
-        INTEGRATORS.index(cfg.integrator), cfg.divergence_limit, record,
-        rec_x, rec_c, rec_d, cost, diverged, n_done, n_states, final,
+    inp = EpisodeInputs(
+        variant=_rows(variants, B, np.int64),
+        params=_rows(g, B, np.float64),
+        plant=_rows(true_plants, B, np.float64),
+        model=_rows(model_plants, B, np.float64),
+        x0=_rows(x0a, B, np.float64),
+        seed=_rows(seed_b, B, np.uint64),
+        ref=np.ascontiguousarray(ref.to_array()[None, None, :]),
+        effects=_rows(effects, B, np.float64),
     )
+    n_control, spc, n_steps = cfg.n_control, cfg.steps_per_control, cfg.n_steps
+    n_cols = len(PLANT_SIGNALS) + len(family.signal_names)
+    rb = B if record else 1
+    out = EpisodeOutputs(
+        cost=np.empty(B), diverged=np.zeros(B, dtype=np.bool_), n_control_done=np.zeros(B, dtype=np.int64),
+        n_states=np.zeros(B, dtype=np.int64), final_state=np.empty((B, 4)), peak_torque=np.zeros(B),
+        effort=np.zeros(B), energy=np.zeros(B),
+        rec_x=np.zeros((rb, n_steps + 1 if record else 1, 4)),
+        rec_c=np.zeros((rb, n_control if record else 1, n_cols)),
+        rec_d=np.zeros((rb, n_steps if record else 1, 2)),
+    )
+    settings = BatchSettings(
+        dist=dist.to_array(), aux=fuzzy_domain_array(cfg.e_domain, cfg.de_domain), dt=float(cfg.dt),
+        spc=int(spc), n_control=int(n_control), integrator=int(INTEGRATORS.index(cfg.integrator)),
+        limit=float(cfg.divergence_limit), record=bool(record),
+    )
+    run = compiled_kernel(SINGLE_LINK, family, cfg.integrator)
+    _run_threaded(run, inp, settings, out, numba.get_num_threads() if parallel else 1)
     return BatchResult(
-        cost=cost, diverged=diverged, n_control_done=n_done, n_states=n_states, final_state=final,
-        states=rec_x if record else None, signals=rec_c if record else None,
-        disturbance_values=rec_d if record else None, controllers=names_b, gains=g,
-        plants=plants, x0=x0a, seeds=seed_arr, reference=ref, disturbance=dist, config=cfg,
+        cost=out.cost, diverged=out.diverged, n_control_done=out.n_control_done, n_states=out.n_states,
+        final_state=out.final_state, states=out.rec_x if record else None,
+        signals=out.rec_c if record else None, disturbance_values=out.rec_d if record else None,
+        controllers=names_b, gains=np.array(np.broadcast_to(g, (B, g.shape[1])), order="C"),
+        plants=np.array(np.broadcast_to(true_plants, (B, true_plants.shape[1])), order="C"),
+        x0=np.array(np.broadcast_to(x0a, (B, 4)), order="C"), seeds=seed_b,
+        reference=ref, disturbance=dist, config=cfg,
+        peak_torque=out.peak_torque, effort=out.effort, energy=out.energy,
+        model_plants=np.array(np.broadcast_to(model_plants, (B, model_plants.shape[1])), order="C"),
+        scenario=scen, family=family.name,
     )
 
 

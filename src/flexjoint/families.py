@@ -1,0 +1,167 @@
+"""Plant and controller families: what the batch kernel is specialized on.
+
+The kernel has one episode loop (:mod:`flexjoint.kernel`). It is compiled once per
+``(plant family, controller family, integrator)``: the family objects below carry the
+compiled building blocks the loop calls, and the names of their packed parameter layouts.
+Nothing else in flexjoint repeats these names.
+
+A **plant family** (:class:`PlantFamily`) declares how a packed parameter row is laid
+out, how many joints, states and disturbance inputs a row describes, and how to advance the
+state over one integration step.
+
+A **controller family** (:class:`ControllerFamily`) declares the controllers it serves
+(a variant number per name), the names of its packed parameters, the per-control-step
+signals it records, and its compiled law::
+
+    law(variant, xm, r, params, model, aux, work, u, sig) -> None
+
+with ``xm`` the measured state, ``r`` the reference (one row per joint: value and four
+derivatives), ``params`` the packed controller parameters, ``model`` the controller's own
+packed plant parameters (model mismatch: the plant may differ), ``aux`` per-batch constants,
+``work`` scratch, ``u`` the commanded torques (output) and ``sig`` its recorded signals
+(output).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import ConfigError
+
+__all__ = [
+    "ControllerFamily",
+    "PlantFamily",
+    "controller_family",
+    "controller_names",
+    "register_controller_family",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class PlantFamily:
+    """A plant family's layout and compiled building blocks.
+
+    Attributes
+    ----------
+    name : str
+        Family name (``"single-link"``, ``"arm"``); names the compiled kernels.
+    dims : Numba function
+        ``dims(p) -> (n_joints, nx, nd)`` from a packed parameter row.
+    init : Numba function
+        ``init(x0) -> x``: the loop's state value from an initial-state row. The single link
+        uses a tuple of four floats (kept in registers), array plants an array; both index
+        as ``x[k]``.
+    steps : mapping of str to Numba function
+        One step function per integrator name (``euler``, ``rk4``, ``exact``):
+        ``step(x, u, d, p, dt, limit, work) -> (x, diverged)`` advances the state over
+        ``dt`` with ``u`` and ``d`` held (array states in place) and returns the old state
+        with ``diverged`` True if the new one is non-finite or exceeds ``limit``. Each
+        integrator gets its own compiled loop.
+    zero_d, draw_uniform, deterministic_d : Numba functions
+        The disturbance value (``zero_d(nd)``), a uniform redraw
+        ``draw_uniform(sh, sl, ih, il, lo1, w1, lo2, w2, d) -> (sh, sl, d)`` (link-side
+        ``-A1 + 2 A1 r``, motor-side likewise, joint by joint) and the deterministic models
+        ``deterministic_d(t, dist, d) -> d``. The single link uses a pair of floats (kept in
+        registers), array plants an array.
+    work_size : Numba function
+        ``work_size(p) -> int``: scratch floats one episode needs for ``step``.
+    """
+
+    name: str
+    dims: Any
+    init: Any
+    steps: Mapping[str, Any]
+    zero_d: Any
+    draw_uniform: Any
+    deterministic_d: Any
+    work_size: Any
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerFamily:
+    """A controller family: its controllers, packed layout, signals and compiled law.
+
+    Attributes
+    ----------
+    name : str
+        Family name (names the compiled kernels).
+    controllers : tuple of str
+        Controller names; a controller's variant number is its index here.
+    param_names : tuple of str
+        Names of the packed parameter vector, in order.
+    signal_names : tuple of str
+        Names of the per-control-step signals the law writes into ``sig``, for one joint
+        (an n-joint plant records them per joint).
+    law : Numba function
+        ``law(variant, xm, r, params, model, aux, work, u, sig)``.
+    work_size : int
+        Scratch floats per joint the law needs.
+    cache : bool
+        Whether compiled kernels of this family go to Numba's on-disk cache (False for
+        laws defined at run time, such as user laws).
+    pack : callable, optional
+        ``pack(spec) -> ndarray`` packing a controller object of this family.
+    unpack : callable, optional
+        ``unpack(name, row) -> spec``, the inverse of ``pack``.
+    """
+
+    name: str
+    controllers: tuple[str, ...]
+    param_names: tuple[str, ...]
+    signal_names: tuple[str, ...]
+    law: Any
+    work_size: int = 0
+    cache: bool = True
+    pack: Callable[[Any], Any] | None = field(default=None, compare=False)
+    unpack: Callable[[str, Any], Any] | None = field(default=None, compare=False)
+
+    def variant(self, controller: str) -> int:
+        """Variant number of ``controller`` in this family."""
+        try:
+            return self.controllers.index(controller)
+        except ValueError:
+            raise ConfigError(
+                f"controller {controller!r} is not in family {self.name!r} ({', '.join(self.controllers)})"
+            ) from None
+
+
+_FAMILIES: dict[str, ControllerFamily] = {}
+_BY_CONTROLLER: dict[str, ControllerFamily] = {}
+
+
+def register_controller_family(family: ControllerFamily) -> ControllerFamily:
+    """Register a controller family so that its controller names resolve (idempotent).
+
+    Raises
+    ------
+    ConfigError
+        If another family already registered one of its names.
+    """
+    old = _FAMILIES.get(family.name)
+    if old is not None and old is not family:
+        raise ConfigError(f"a controller family named {family.name!r} is already registered")
+    for name in family.controllers:
+        other = _BY_CONTROLLER.get(name)
+        if other is not None and other.name != family.name:
+            raise ConfigError(f"controller {name!r} already belongs to family {other.name!r}")
+    _FAMILIES[family.name] = family
+    for name in family.controllers:
+        _BY_CONTROLLER[name] = family
+    return family
+
+
+def controller_family(controller: str) -> ControllerFamily:
+    """The registered family serving controller name ``controller``."""
+    try:
+        return _BY_CONTROLLER[controller]
+    except KeyError:
+        raise ConfigError(
+            f"unknown controller {controller!r}; choose one of {', '.join(controller_names())}"
+        ) from None
+
+
+def controller_names() -> tuple[str, ...]:
+    """Every registered controller name, family by family in registration order."""
+    return tuple(n for fam in _FAMILIES.values() for n in fam.controllers)
