@@ -1,39 +1,47 @@
-"""Speed of the compiled simulation kernel (issue 2).
+"""Speed of the compiled simulation kernel.
 
 What is timed (all episodes: fuzzy-fuzzy, paper gains, step reference, 10 s = 2000 Euler
 steps, uniform ±10 rad/s² disturbance redrawn every Euler step, a new seed per episode):
 
-1. ``kernel, 1 episode/call`` — ``flexjoint.kernel.run_batch_serial`` called from Python
-   with one pre-packed episode (B = 1, record off): the compiled episode plus Numba's
-   dispatch, on one core. This is the figure compared with the 85 µs target.
+1. ``kernel, 1 episode/call`` — the compiled batch driver (``compiled_kernel(SINGLE_LINK,
+   CASCADE, "euler")``) called from Python with one pre-packed episode (B = 1): the
+   compiled episode plus Numba's dispatch, on one core. Compared with the 85 µs target.
 2. ``simulate_batch(B=1)`` — the public front end, ``simulate_batch(spec, seeds=s,
    disturbance="uniform", parallel=False)``: validation, packing and result objects included.
-3. ``kernel, serial batch`` — one ``run_batch_serial`` call over B episodes, per episode.
-4. ``plain-Python loop`` — the plain per-step loop of the same episode from
+3. ``kernel, serial batch`` — one driver call over B episodes, per episode.
+4. ``real-machine effects on`` — the same serial batch with saturation, sensor noise,
+   quantization, an input delay and a model mismatch all on (gains detuned so that the
+   delayed loop stays stable, and the same gains timed with every effect off): the ratio is
+   compared with the 1.3× target.
+5. ``plain-Python loop`` — the plain per-step loop of the same episode from
    ``tests/test_kernel.py`` (``reference_episode``, the test suite's independent oracle,
    Python floats and ``math``), with the disturbances drawn by
    ``numpy.random.default_rng(seed)``; and ``NumPy-array loop`` — the same episode with
    the state and the fuzzy rule evaluation as NumPy arrays per step
    (:func:`numpy_array_episode`). The speed-up target is checked against the faster of
    the two.
-5. ``batch 1 thread`` / ``batch N threads`` — ``run_batch`` (parallel) over B = 4096
-   episodes with ``numba.set_num_threads(1)`` and ``(N)``, best of 7 runs each: on this
-   virtual machine the time of a two-thread batch varies by ±10 % from one moment to
-   the next.
+6. ``batch 1 thread`` / ``batch N threads`` — ``simulate_batch`` over B = 4096 episodes
+   with ``numba.set_num_threads(1)`` and ``(N)`` (the front end runs chunks of the batch on
+   that many threads; the compiled kernel releases the GIL), best of 7 runs each.
+7. With ``--baseline SRC`` (the ``src`` folder of another flexjoint checkout, e.g. the
+   previous kernel in a second git work tree), items 1 and 3 are also timed for that
+   kernel in a subprocess, alternating with this one, so both are measured side by side.
 
 Run from the repository root::
 
-    PYTHONPATH=src python benchmarks/bench_kernel.py            # full run (~30 s)
-    PYTHONPATH=src python benchmarks/bench_kernel.py --quick    # smoke run (~5 s)
+    PYTHONPATH=src python benchmarks/bench_kernel.py            # full run (~40 s)
+    PYTHONPATH=src python benchmarks/bench_kernel.py --quick    # smoke run (~8 s)
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -42,14 +50,22 @@ import numba
 import numpy as np
 
 from flexjoint import Disturbance, Reference, SimConfig, paper_preset, simulate_batch
-from flexjoint.controllers import fuzzy_domain_array
-from flexjoint.kernel import INTEGRATORS, N_CONTROL_SIGNALS, run_batch, run_batch_serial
+from flexjoint.controllers import CASCADE, fuzzy_domain_array
+from flexjoint.kernel import SINGLE_LINK, BatchSettings, EpisodeInputs, EpisodeOutputs, compiled_kernel
 from flexjoint.plant import PlantParams
+from flexjoint.scenarios import Scenario
+from flexjoint.simulate import CONTROL_SIGNALS
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_EPISODE_US = 85.0
 TARGET_SPEEDUP_NUMPY = 100.0
 TARGET_SPEEDUP_THREADS = 1.8
+TARGET_EFFECTS_RATIO = 1.3
+#: Gains that keep a fuzzy-fuzzy loop with a one-period delay stable (effects timing).
+DELAY_TOLERANT = {"kp1": 20.0, "kd1": 6.0, "kp2": 60.0, "kd2": 3.0}
+#: Every real-machine effect on (item 4).
+ALL_EFFECTS = Scenario(torque_limit=250.0, sensor_noise=(1e-3, 1e-2, 1e-3, 1e-2), quantization=2 * math.pi / 4096,
+                       delay=3, model_scale={"m": 1.1, "I_l": 0.9, "k": 0.9})
 
 
 def load_oracle():
@@ -64,42 +80,50 @@ def load_oracle():
 
 
 class Packed:
-    """Pre-packed kernel arguments for B episodes (record off)."""
+    """A pre-packed batch of B episodes for the compiled driver (record off)."""
 
-    def __init__(self, B: int, first_seed: int = 0) -> None:
-        spec = paper_preset("fuzzy-fuzzy")
+    def __init__(self, B: int, first_seed: int = 0, spec=None, scenario: Scenario | None = None) -> None:
+        spec = spec or paper_preset("fuzzy-fuzzy")
         cfg = SimConfig()
+        sc = scenario or Scenario()
+        nominal = PlantParams().to_array()[None, :]
+        seeds = np.arange(first_seed, first_seed + B, dtype=np.int64)
+        true, model, effects = sc.pack(nominal, seeds, cfg)
         self.B = B
-        self.modes = np.full(B, spec.mode, dtype=np.int64)
-        self.gains = np.tile(spec.to_array(), (B, 1))
-        self.plants = np.tile(PlantParams().to_array(), (B, 1))
-        self.dom = fuzzy_domain_array(cfg.e_domain, cfg.de_domain)
-        self.x0 = np.zeros((B, 4))
-        self.seeds = np.arange(first_seed, first_seed + B, dtype=np.uint64)
-        self.ref = Reference("step").to_array()
-        self.dist = Disturbance("uniform").to_array()
-        self.scalars = (cfg.dt, cfg.steps_per_control, cfg.n_control,
-                        INTEGRATORS.index(cfg.integrator), cfg.divergence_limit, False)
-        self.rec = (np.zeros((1, 1, 4)), np.zeros((1, 1, N_CONTROL_SIGNALS)), np.zeros((1, 1, 2)))
-        self.cost = np.empty(B)
-        self.diverged = np.zeros(B, dtype=np.bool_)
-        self.n_done = np.zeros(B, dtype=np.int64)
-        self.n_states = np.zeros(B, dtype=np.int64)
-        self.final = np.empty((B, 4))
+        self.inp = EpisodeInputs(
+            variant=np.array([CASCADE.variant(spec.name)], dtype=np.int64), params=spec.to_array()[None, :],
+            plant=np.ascontiguousarray(true), model=np.ascontiguousarray(model), x0=np.zeros((1, 4)),
+            seed=seeds.astype(np.uint64), ref=Reference("step").to_array()[None, None, :],
+            effects=np.ascontiguousarray(effects),
+        )
+        self.cfg = BatchSettings(
+            dist=Disturbance("uniform").to_array(), aux=fuzzy_domain_array(cfg.e_domain, cfg.de_domain),
+            dt=cfg.dt, spc=cfg.steps_per_control, n_control=cfg.n_control, integrator=0,
+            limit=cfg.divergence_limit, record=False,
+        )
+        self.out = EpisodeOutputs(
+            cost=np.empty(B), diverged=np.zeros(B, dtype=np.bool_), n_control_done=np.zeros(B, dtype=np.int64),
+            n_states=np.zeros(B, dtype=np.int64), final_state=np.empty((B, 4)), peak_torque=np.zeros(B),
+            effort=np.zeros(B), energy=np.zeros(B), rec_x=np.zeros((1, 1, 4)),
+            rec_c=np.zeros((1, 1, len(CONTROL_SIGNALS))), rec_d=np.zeros((1, 1, 2)),
+        )
+        self.kernel = compiled_kernel(SINGLE_LINK, CASCADE, "euler")
 
-    def run(self, kernel) -> None:
-        kernel(self.modes, self.gains, self.plants, self.dom, self.x0, self.seeds, self.ref,
-               self.dist, *self.scalars, *self.rec, self.cost, self.diverged, self.n_done,
-               self.n_states, self.final)
+    def run(self) -> None:
+        self.kernel(self.inp, self.cfg, self.out)
+
+    @property
+    def cost(self) -> np.ndarray:
+        return self.out.cost
 
 
-def best_of(repeats: int, fn) -> float:
-    """Best wall time (s) of ``repeats`` calls of ``fn``."""
+def best_of(repeats: int, fn, clock=time.perf_counter) -> float:
+    """Best time (s, by ``clock``) of ``repeats`` calls of ``fn``."""
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return min(times)
 
 
@@ -108,10 +132,23 @@ def time_single_kernel(calls: int, repeats: int) -> float:
 
     def loop() -> None:
         for i in range(calls):
-            one.seeds[0] = i
-            one.run(run_batch_serial)
+            one.inp.seed[0] = i
+            one.run()
 
     return best_of(repeats, loop) / calls
+
+
+def time_effects(B: int, repeats: int) -> tuple[float, float, float]:
+    """Serial per-episode CPU time with every effect off and on (same gains), and the diverged fraction."""
+    spec = paper_preset("fuzzy-fuzzy").with_flat(**DELAY_TOLERANT)
+    off, on = Packed(B, spec=spec), Packed(B, spec=spec, scenario=ALL_EFFECTS)
+    off.run()
+    on.run()
+    t_off = t_on = math.inf
+    for _ in range(repeats):  # interleaved, CPU time: robust to other load
+        t_off = min(t_off, best_of(1, off.run, time.process_time))
+        t_on = min(t_on, best_of(1, on.run, time.process_time))
+    return t_off / B, t_on / B, float(np.mean(on.out.diverged))
 
 
 def time_front_end(calls: int, repeats: int) -> float:
@@ -139,7 +176,7 @@ def time_numpy_loop(oracle, episodes: int) -> tuple[float, float]:
     per = (time.perf_counter() - t0) / episodes
     # sanity: the loop computes the same episodes as the kernel
     check = Packed(episodes)
-    check.run(run_batch_serial)
+    check.run()
     err = float(np.max(np.abs(check.cost - np.array(costs)) / np.abs(check.cost)))
     return per, err
 
@@ -198,27 +235,27 @@ def time_numpy_array_loop(oracle, episodes: int) -> tuple[float, float]:
         costs.append(numpy_array_episode(oracle, d))
     per = (time.perf_counter() - t0) / episodes
     check = Packed(episodes)
-    check.run(run_batch_serial)
+    check.run()
     err = float(np.max(np.abs(check.cost - np.array(costs)) / np.abs(check.cost)))
     return per, err
 
 
 def time_batches(B: int, thread_counts: tuple[int, ...], repeats: int) -> list[tuple[float, float]]:
-    """Best wall time of a parallel batch per thread count, and CPU time / wall time of that run.
+    """Best wall time of a threaded ``simulate_batch`` per thread count, and CPU time / wall time.
 
-    Each thread count is timed in its own block of ``repeats`` runs after one warm-up run
-    (alternating them lets OpenMP's spinning idle worker steal time from the one-thread
-    runs); the best run of each block is kept.
+    Each thread count is timed in its own block of ``repeats`` runs after one warm-up run;
+    the best run of each block is kept.
     """
-    batch = Packed(B)
+    spec = paper_preset("fuzzy-fuzzy")
+    seeds = np.arange(B)
     best = [(math.inf, math.nan) for _ in thread_counts]
     try:
         for k, threads in enumerate(thread_counts):
             numba.set_num_threads(threads)
-            batch.run(run_batch)  # warm the thread pool
+            simulate_batch(spec, seeds=seeds, disturbance="uniform")
             for _ in range(repeats):
                 c0, w0 = time.process_time(), time.perf_counter()
-                batch.run(run_batch)
+                simulate_batch(spec, seeds=seeds, disturbance="uniform")
                 wall = time.perf_counter() - w0
                 if wall < best[k][0]:
                     best[k] = (wall, (time.process_time() - c0) / wall)
@@ -227,12 +264,70 @@ def time_batches(B: int, thread_counts: tuple[int, ...], repeats: int) -> list[t
         numba.set_num_threads(1)
 
 
+#: Timing snippet for the previous kernel API (``run_batch_serial`` with 22 positional arrays).
+_BASELINE_SNIPPET = r"""
+import json, sys, time
+import numpy as np
+from flexjoint import paper_preset, SimConfig, Reference, Disturbance
+from flexjoint.plant import PlantParams
+from flexjoint.controllers import fuzzy_domain_array
+from flexjoint.kernel import run_batch_serial, N_CONTROL_SIGNALS
+B, calls, repeats = (int(v) for v in sys.argv[1:4])
+spec = paper_preset("fuzzy-fuzzy")
+def pack(b):
+    return [np.full(b, spec.mode, dtype=np.int64), np.tile(spec.to_array(), (b, 1)),
+            np.tile(PlantParams().to_array(), (b, 1)), fuzzy_domain_array(), np.zeros((b, 4)),
+            np.arange(b, dtype=np.uint64), Reference("step").to_array(), Disturbance("uniform").to_array(),
+            0.005, 10, 200, 0, 1e6, False, np.zeros((1, 1, 4)), np.zeros((1, 1, N_CONTROL_SIGNALS)),
+            np.zeros((1, 1, 2)), np.empty(b), np.zeros(b, dtype=np.bool_), np.zeros(b, dtype=np.int64),
+            np.zeros(b, dtype=np.int64), np.empty((b, 4))]
+big, one = pack(B), pack(1)
+run_batch_serial(*big); run_batch_serial(*one)
+def best(fn):
+    ts = []
+    for _ in range(repeats):
+        t0 = time.process_time(); fn(); ts.append(time.process_time() - t0)
+    return min(ts)
+def loop():
+    for i in range(calls):
+        one[5][0] = i
+        run_batch_serial(*one)
+print(json.dumps({"serial": best(lambda: run_batch_serial(*big)) / B, "single": best(loop) / calls}))
+"""
+
+
+def time_baseline(src: str, B: int, calls: int, repeats: int, rounds: int) -> tuple[dict, dict]:
+    """Per-episode CPU times of this kernel and of the kernel in ``src``, alternating ``rounds`` times."""
+    env = {**os.environ, "PYTHONPATH": src}
+    mine = Packed(B)
+    one = Packed(1)
+    mine.run()
+    ours: dict[str, float] = {"serial": math.inf, "single": math.inf}
+    theirs: dict[str, float] = {"serial": math.inf, "single": math.inf}
+
+    def loop() -> None:
+        for i in range(calls):
+            one.inp.seed[0] = i
+            one.run()
+
+    for _ in range(rounds):
+        ours["serial"] = min(ours["serial"], best_of(repeats, mine.run, time.process_time) / B)
+        ours["single"] = min(ours["single"], best_of(repeats, loop, time.process_time) / calls)
+        out = subprocess.run([sys.executable, "-c", _BASELINE_SNIPPET, str(B), str(calls), str(repeats)],
+                             env=env, capture_output=True, text=True, check=True)
+        got = json.loads(out.stdout.strip().splitlines()[-1])
+        theirs = {k: min(theirs[k], got[k]) for k in theirs}
+    return ours, theirs
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fast smoke run (fewer repetitions)")
     ap.add_argument("--batch", type=int, default=4096, help="episodes in the threaded batch")
     ap.add_argument("--threads", type=int, default=min(2, numba.config.NUMBA_NUM_THREADS),
                     help="threads for the parallel batch")
+    ap.add_argument("--baseline", default=None, metavar="SRC",
+                    help="the src folder of a checkout with the previous kernel, timed side by side")
     args = ap.parse_args(argv)
     quick = args.quick
     calls, repeats = (200, 3) if quick else (2000, 7)
@@ -243,8 +338,7 @@ def main(argv: list[str] | None = None) -> int:
 
     numba.set_num_threads(1)
     t0 = time.perf_counter()
-    Packed(1).run(run_batch_serial)  # compile or load from cache
-    Packed(2).run(run_batch)
+    Packed(1).run()  # compile or load from cache
     simulate_batch(paper_preset("fuzzy-fuzzy"), disturbance="uniform", parallel=False)
     warm = time.perf_counter() - t0
     oracle = load_oracle()
@@ -252,23 +346,37 @@ def main(argv: list[str] | None = None) -> int:
     single = time_single_kernel(calls, repeats)
     front = time_front_end(fe_calls, repeats)
     serial_batch = Packed(B)
-    serial = best_of(batch_repeats, lambda: serial_batch.run(run_batch_serial)) / B
+    serial = best_of(batch_repeats, serial_batch.run) / B
+    eff_off, eff_on, eff_div = time_effects(min(B, 2048), batch_repeats)
     numpy_loop, numpy_err = time_numpy_loop(oracle, numpy_episodes)
     array_loop, array_err = time_numpy_array_loop(oracle, max(2, numpy_episodes // 4))
     (one_thread, usage_1), (n_thread, usage_n) = time_batches(B, (1, args.threads), batch_repeats)
 
     us = 1e6
     rows = [
-        ("kernel, 1 episode/call (run_batch_serial, B=1)", single * us, "µs/episode"),
+        ("kernel, 1 episode/call (compiled driver, B=1)", single * us, "µs/episode"),
         ("simulate_batch(B=1, parallel=False)", front * us, "µs/episode"),
         (f"kernel, serial batch (B={B})", serial * us, "µs/episode"),
+        ("  same, detuned gains, every effect off (CPU time)", eff_off * us, "µs/episode"),
+        ("  same, detuned gains, every effect on (CPU time)", eff_on * us,
+         f"µs/episode  ({100 * eff_div:.0f} % diverged)"),
         ("plain-Python per-step loop (tests/test_kernel.py)", numpy_loop * us, "µs/episode"),
         ("NumPy-array per-step loop (numpy_array_episode)", array_loop * us, "µs/episode"),
-        (f"batch B={B}, 1 thread (run_batch)", one_thread * 1e3,
+        (f"batch B={B}, 1 thread (simulate_batch)", one_thread * 1e3,
          f"ms/batch  (CPU/wall {usage_1:.2f})"),
-        (f"batch B={B}, {args.threads} threads (run_batch)", n_thread * 1e3,
+        (f"batch B={B}, {args.threads} threads (simulate_batch)", n_thread * 1e3,
          f"ms/batch  (CPU/wall {usage_n:.2f})"),
     ]
+    if args.baseline:
+        ours, theirs = time_baseline(args.baseline, min(B, 2048), calls // 4, repeats, 2 if quick else 4)
+        rows += [
+            ("this kernel, serial batch (CPU time, alternating)", ours["serial"] * us, "µs/episode"),
+            ("baseline kernel, serial batch (CPU time)", theirs["serial"] * us,
+             f"µs/episode  (this / baseline {ours['serial'] / theirs['serial']:.3f})"),
+            ("this kernel, 1 episode/call (CPU time)", ours["single"] * us, "µs/episode"),
+            ("baseline kernel, 1 episode/call (CPU time)", theirs["single"] * us,
+             f"µs/episode  (this / baseline {ours['single'] / theirs['single']:.3f})"),
+        ]
     print(f"flexjoint kernel benchmark{' (--quick)' if quick else ''}: fuzzy-fuzzy, 10 s episode, "
           "uniform disturbance redrawn every Euler step")
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -290,12 +398,11 @@ def main(argv: list[str] | None = None) -> int:
          speed_numpy >= TARGET_SPEEDUP_NUMPY),
         (f"1 thread / {args.threads} threads", f"{speed_threads:.2f}x",
          f">= {TARGET_SPEEDUP_THREADS}x", speed_threads >= TARGET_SPEEDUP_THREADS),
+        ("effects on / off", f"{eff_on / eff_off:.2f}x", f"<= {TARGET_EFFECTS_RATIO}x",
+         eff_on / eff_off <= TARGET_EFFECTS_RATIO and eff_div == 0.0),
     ]
     for name, value, target, ok in checks:
         print(f"  {name:<24} {value:>10}   target {target:<10} {'ok' if ok else 'MISSED'}")
-    if args.threads > 1 and usage_n < 1.3:
-        print("  note: run_batch used about one CPU with several threads: the parallel kernel "
-              "was loaded\n  from a cache entry written by the serial one (see docs/conventions.md)")
     print(f"\n  loops vs kernel cost, max relative difference: plain Python {numpy_err:.1e}, "
           f"NumPy arrays {array_err:.1e}")
     print("\nrerun: PYTHONPATH=src python benchmarks/bench_kernel.py" + (" --quick" if quick else ""))
