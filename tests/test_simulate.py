@@ -319,3 +319,196 @@ def test_uniform_disturbance_object_in_batch_matches_sample():
     res = simulate_batch(paper_preset("pd-pd"), seeds=[10, 11], disturbance=dist, record=True)
     for b, s in enumerate([10, 11]):
         np.testing.assert_array_equal(res.disturbance_values[b][::10], dist.sample(s, 200))
+
+
+# ---- results: names, time bases, pandas, python-control, plots, indexing, equality -------
+import csv  # noqa: E402
+import dataclasses  # noqa: E402
+import sys  # noqa: E402
+import warnings  # noqa: E402
+
+from flexjoint import Reference  # noqa: E402
+from flexjoint.simulate import SIGNAL_UNITS, STATE_NAMES, TIME_BASES, EpisodeRecord, Trajectory  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def fuzzy_uniform() -> Trajectory:
+    return simulate(paper_preset("fuzzy-fuzzy"), disturbance="uniform", seed=3)
+
+
+def test_states_and_signals_by_name_on_their_time_bases(fuzzy_uniform: Trajectory) -> None:
+    tr = fuzzy_uniform
+    for i, name in enumerate(STATE_NAMES):
+        np.testing.assert_array_equal(getattr(tr, name), tr.states[:, i])
+        assert tr.time_of(name) is tr.t
+    np.testing.assert_array_equal(tr.d1, tr.disturbance_values[:, 0])
+    np.testing.assert_array_equal(tr.d2, tr.disturbance_values[:, 1])
+    for name in CONTROL_SIGNALS:
+        np.testing.assert_array_equal(getattr(tr, name), tr.signals[name])
+    for name in TIME_BASES:  # every signal has exactly as many values as its time base has points
+        assert getattr(tr, name).shape == tr.time_of(name).shape, name
+        assert name in dir(tr) and name in SIGNAL_UNITS
+    np.testing.assert_array_equal(tr.time_of("d1"), tr.t[:-1])
+    assert tr.time_of("u") is tr.t_control
+    with pytest.raises(AttributeError, match="x5"):
+        tr.x5  # noqa: B018
+    with pytest.raises(ConfigError, match="unknown signal"):
+        tr.time_of("x5")
+
+
+def test_to_pandas_matches_the_csv_files(fuzzy_uniform: Trajectory, tmp_path) -> None:
+    tr = fuzzy_uniform
+    df = tr.to_pandas()
+    with tr.to_csv(tmp_path / "t.csv").open(encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    assert ["t", *df.columns] == rows[0]
+    np.testing.assert_array_equal(df.index.to_numpy(), [float(r[0]) for r in rows[1:]])
+    np.testing.assert_array_equal(df.to_numpy(), [[float(v) for v in r[1:]] for r in rows[1:]])
+    assert df.index.name == "t" and df.attrs["units"]["u"] == "N·m"
+    full = tr.to_pandas("integration")
+    with tr.states_to_csv(tmp_path / "s.csv").open(encoding="utf-8") as fh:
+        srows = list(csv.reader(fh))
+    cols = srows[0][1:]
+    np.testing.assert_array_equal(full[cols].to_numpy(), [[float(v) for v in r[1:]] for r in srows[1:]])
+    # control signals held (zero-order hold): a plain loop over the grid
+    spc = tr.config.steps_per_control
+    for j in range(0, tr.t.size, 7):
+        n = min(j // spc, tr.t_control.size - 1)
+        assert full["u"].iloc[j] == tr.u[n] and full["x1d"].iloc[j] == tr.x1d[n]
+    with pytest.raises(ConfigError, match="grid"):
+        tr.to_pandas("euler")
+
+
+def test_to_pandas_without_pandas_says_how_to_install(fuzzy_uniform: Trajectory, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ConfigError, match=r"pip install 'flexjoint\[pandas\]'"):
+        fuzzy_uniform.to_pandas()
+
+
+def test_to_response_is_python_controls_time_response(fuzzy_uniform: Trajectory) -> None:
+    import control
+
+    tr = fuzzy_uniform
+    r = tr.to_response()
+    assert isinstance(r, control.TimeResponseData)
+    assert r.output_labels == ["x1", "x2", "x3", "x4", "u"]
+    assert r.state_labels == ["x1", "x2", "x3", "x4"] and r.input_labels == ["x1d", "d1", "d2"]
+    np.testing.assert_array_equal(r.time, tr.t)
+    np.testing.assert_array_equal(r.states, tr.states.T)
+    np.testing.assert_array_equal(r.outputs[:4], tr.states.T)
+    spc = tr.config.steps_per_control
+    np.testing.assert_array_equal(r.outputs[4, :-1:spc], tr.u)  # held torque at each t_n
+    np.testing.assert_array_equal(r.inputs[1:, :-1], tr.disturbance_values.T)
+    df = r.to_pandas()  # python-control's own export works on it
+    assert list(df.columns) == ["time", "x1d", "d1", "d2", "x1", "x2", "x3", "x4", "u"]
+
+
+def test_plot_returns_a_figure_and_writes_nothing(fuzzy_uniform: Trajectory, tmp_path, monkeypatch) -> None:
+    from matplotlib.figure import Figure
+
+    monkeypatch.chdir(tmp_path)
+    fig = fuzzy_uniform.plot()
+    assert isinstance(fig, Figure) and len(fig.axes) == 4
+    line = fig.axes[0].get_lines()[0]
+    np.testing.assert_array_equal(line.get_xdata(), fuzzy_uniform.t)
+    np.testing.assert_array_equal(line.get_ydata(), fuzzy_uniform.x1)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_batch_is_indexable_and_iterable() -> None:
+    specs = [paper_preset("pd-pd"), paper_preset("fuzzy-fuzzy"), paper_preset("single-pd")]
+    seeds = [4, 5, 6]
+    rec = simulate_batch(specs, seeds=seeds, disturbance="uniform", record=True)
+    plain = simulate_batch(specs, seeds=seeds, disturbance="uniform")
+    for b, (spec, seed) in enumerate(zip(specs, seeds, strict=True)):
+        one = simulate(spec, disturbance="uniform", seed=seed)  # an independent run of episode b
+        assert rec[b] == one and rec[b - 3] == one
+        ep = plain[b]
+        assert isinstance(ep, EpisodeRecord) and ep.index == b and ep.controller == one.controller
+        assert ep.seed == seed and ep.diverged == one.diverged
+        assert ep.cost == one.cost and ep.final_state == tuple(one.states[-1].tolist())
+        assert ep.n_states == one.t.size and ep.n_control_done == one.t_control.size
+    assert [t.controller.name for t in rec] == [s.name for s in specs]
+    assert [e.seed for e in plain] == seeds and len(list(plain)) == 3
+    assert [e.index for e in plain[1:]] == [1, 2] and plain[::-1][0].index == 2
+    with pytest.raises(IndexError):
+        plain[3]
+    with pytest.raises(TypeError):
+        plain[1.0]  # type: ignore[index]
+    assert plain.episode(-1) == plain[2] and rec.episode(0).cost == rec[0].cost
+
+
+def test_equality_never_raises_and_compares_values() -> None:
+    a = simulate(paper_preset("single-pd"))  # x3d is NaN throughout, and the episode diverges
+    b = simulate(paper_preset("single-pd"))
+    assert np.isnan(a.x3d).all() and a == b and (a != b) is False
+    c = simulate(paper_preset("pd-pd"))
+    assert a != c and a != "a trajectory" and (a == 1) is False
+    moved = dataclasses.replace(c, states=c.states + 0.0)
+    assert moved == c
+    moved.states[5, 2] += 1e-12
+    assert moved != c
+    with pytest.raises(TypeError):
+        hash(c)
+    r1 = simulate_batch(paper_preset("pd-pd"), seeds=[1, 2], disturbance="uniform", record=True)
+    r2 = simulate_batch(paper_preset("pd-pd"), seeds=[1, 2], disturbance="uniform", record=True)
+    r3 = simulate_batch(paper_preset("pd-pd"), seeds=[1, 2], disturbance="uniform")
+    assert r1 == r2 and r1 != r3 and r3 == r3 and r1 != [1, 2]
+
+
+# ---- seeds: checked exactly, before any conversion -----------------------------------------
+@pytest.mark.parametrize("seeds", [
+    [2.0**63], 2.0**63, np.array([2.0**63]), [1.0, 2.0**64], np.float64(2.0**63), [math.nan], [math.inf],
+    np.array([-1.0]), [2**64], np.array([2**63], dtype=np.uint64), [np.uint64(2**63)], [-1], [0.5], [True],
+])
+def test_out_of_range_or_fractional_seeds_are_refused_without_a_warning(seeds) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError, match=r"seeds must (lie in \[0, 2\*\*63 - 1\]|be integers)"):
+            simulate_batch(paper_preset("pd-pd"), seeds=seeds)
+
+
+def test_largest_seeds_are_accepted_exactly() -> None:
+    big = [2**63 - 1, float(2**63 - 1024), np.uint64(2**63 - 1)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = simulate_batch(paper_preset("pd-pd"), seeds=big, disturbance="uniform")
+    assert res.seeds.tolist() == [2**63 - 1, 2**63 - 1024, 2**63 - 1]
+    assert res.cost[0] == res.cost[2] != res.cost[1]
+
+
+# ---- simulate() refuses batch-shaped input ------------------------------------------------
+@pytest.mark.parametrize(("kwargs", "exc", "needle"), [
+    (dict(x0=np.zeros((2, 4))), ParameterError, "use simulate_batch"),
+    (dict(x0=[[0, 0, 0, 0], [0.1, 0, 0, 0]]), ParameterError, "use simulate_batch"),
+    (dict(x0=np.zeros((0, 4))), ParameterError, "shape (0, 4): no initial state"),
+    (dict(x0=np.zeros((1, 4))), ParameterError, "use simulate_batch"),
+    (dict(plant=[PlantParams(), PlantParams(k=90.0)]), ConfigError, "use simulate_batch"),
+    (dict(plant=np.tile(PlantParams().to_array(), (2, 1))), ConfigError, "use simulate_batch"),
+    (dict(seed=[1, 2]), ParameterError, "use simulate_batch"),
+])
+def test_simulate_refuses_batch_shaped_input(kwargs, exc, needle) -> None:
+    with pytest.raises(exc) as info:
+        simulate(paper_preset("pd-pd"), **kwargs)
+    assert needle in str(info.value)
+
+
+def test_simulate_refuses_a_list_of_specs_and_takes_one_plant_row() -> None:
+    with pytest.raises(ConfigError, match="use simulate_batch"):
+        simulate([paper_preset("pd-pd")] * 2)  # type: ignore[arg-type]
+    p = PlantParams(k=90.0)
+    assert simulate(paper_preset("pd-pd"), plant=p.to_array()) == simulate(paper_preset("pd-pd"), plant=p)
+
+
+def test_a_step_that_never_switches_back() -> None:
+    cfg = SimConfig(duration=30.0)
+    never = simulate(paper_preset("pd-pd"), reference=Reference("step", switch_time=math.inf), config=cfg)
+    assert (never.x1d == 1.0).all()
+    pulse = simulate(paper_preset("pd-pd"), config=cfg)  # the dataclass default: back to 0 at 10 s
+    assert pulse.x1d[pulse.t_control >= 10.0].max() == 0.0
+    data = never.to_dict()
+    assert data["reference"]["switch_time"] is None
+    assert Reference.from_mapping(json.loads(json.dumps(data["reference"]))).switch_time == math.inf
+    for bad in (math.nan, -math.inf):
+        with pytest.raises(ParameterError, match="switch_time"):
+            Reference("step", switch_time=bad)

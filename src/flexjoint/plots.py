@@ -1,4 +1,11 @@
-"""Figures (Matplotlib, imported lazily with the non-interactive Agg backend)."""
+"""Figures, drawn on stand-alone Matplotlib figures.
+
+Every function here builds a :class:`matplotlib.figure.Figure` with its own Agg canvas
+(:class:`~matplotlib.backends.backend_agg.FigureCanvasAgg`) instead of going through
+``matplotlib.pyplot``: the figures are not registered with pyplot, and the user's
+Matplotlib backend (``matplotlib.get_backend()``) is never changed — flexjoint never
+calls ``matplotlib.use`` or ``pyplot.switch_backend``.
+"""
 
 from __future__ import annotations
 
@@ -15,38 +22,81 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .simulate import Trajectory
 
-__all__ = ["plot_comparison", "plot_trajectory", "pyplot", "save_figure"]
+__all__ = [
+    "new_figure", "plot_comparison", "plot_trajectory", "pyplot", "save_figure", "trajectory_figure",
+    "write_figure",
+]
 
 #: The paper's names for the two main controllers.
 PAPER_LABELS = {"fuzzy-fuzzy": "fuzzyPD", "pd-pd": "PD", "fuzzy-pd": "fuzzyPD-PD",
                 "pd-fuzzy": "PD-fuzzyPD", "single-pd": "single PD"}
+#: Resolution of written raster figures, dots per inch.
+DPI = 130
+
+
+def new_figure(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] | None = None,
+               layout: str | None = None, **subplots_kw: Any) -> tuple[Figure, Any]:
+    """A stand-alone figure with an Agg canvas and its axes (``Figure.subplots`` arguments).
+
+    ``figsize`` (inches) and ``layout`` (``"constrained"``, ``"tight"``) are the figure's.
+
+    Returns ``(fig, axes)`` like ``pyplot.subplots``, without pyplot: the figure is not
+    registered with pyplot and the user's backend stays as it is.
+    """
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError:  # pragma: no cover - matplotlib is a core dependency
+        raise ConfigError("figures need Matplotlib: pip install matplotlib") from None
+    fig = Figure(figsize=figsize, layout=layout)  # type: ignore[arg-type]
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, **subplots_kw)
+    return fig, axes
+
+
+class _FigureFactory:
+    """The two ``pyplot`` calls flexjoint's figure code uses, on stand-alone figures."""
+
+    @staticmethod
+    def subplots(nrows: int = 1, ncols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
+        figsize = kwargs.pop("figsize", None)
+        layout = "constrained" if kwargs.pop("constrained_layout", False) else kwargs.pop("layout", None)
+        return new_figure(nrows, ncols, figsize=figsize, layout=layout, **kwargs)
+
+    @staticmethod
+    def close(fig: Any = None) -> None:
+        """Nothing to do: the figures are not registered with pyplot."""
 
 
 def pyplot() -> Any:
-    """Import ``matplotlib.pyplot`` with the Agg backend (or explain how to install it)."""
-    try:
-        import matplotlib
-    except ImportError:  # pragma: no cover - matplotlib is a core dependency
-        raise ConfigError("figures need Matplotlib: pip install matplotlib") from None
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    """A pyplot-like factory (``subplots``, ``close``) of stand-alone Agg figures.
 
-    return plt
+    Kept for the figure code written against ``pyplot.subplots``; it never imports
+    ``matplotlib.pyplot`` nor touches the backend (see :func:`new_figure`).
+    """
+    return _FigureFactory()
+
+
+def write_figure(fig: Figure, path: str | Path, fmt: str) -> Path:
+    """Write ``fig`` to ``path`` in format ``fmt`` (``"png"``, ``"svg"``, …), whatever its suffix.
+
+    SVG output is deterministic (no date, element ids from a fixed salt, set for this call
+    only), so reruns give the same bytes.
+    """
+    import matplotlib
+
+    if fmt == "svg":
+        with matplotlib.rc_context({"svg.hashsalt": "flexjoint"}):
+            fig.savefig(path, format=fmt, dpi=DPI, bbox_inches="tight", metadata={"Date": None})
+    else:
+        fig.savefig(path, format=fmt, dpi=DPI, bbox_inches="tight")
+    return Path(path)
 
 
 def save_figure(fig: Figure, path: str | Path, formats: Sequence[str] = ("png",)) -> list[Path]:
-    """Save ``fig`` as ``path`` with each suffix in ``formats``; close it; return the paths."""
-    plt = pyplot()
+    """Save ``fig`` as ``path`` with each suffix in ``formats``; return the paths."""
     base = Path(path).with_suffix("")
-    out = []
-    for fmt in formats:
-        target = base.with_suffix("." + fmt)
-        # SVG output is made deterministic (no date, fixed ids) so reruns are byte-identical.
-        meta: dict[str, Any] = {"Date": None} if fmt == "svg" else {}
-        fig.savefig(target, dpi=130, bbox_inches="tight", metadata=meta)
-        out.append(target)
-    plt.close(fig)
-    return out
+    return [write_figure(fig, base.with_suffix("." + fmt), fmt) for fmt in formats]
 
 
 def label(name: str) -> str:
@@ -54,39 +104,69 @@ def label(name: str) -> str:
     return PAPER_LABELS.get(name, name)
 
 
-def plot_trajectory(traj: Trajectory, path: str | Path, formats: Sequence[str] = ("png",)) -> list[Path]:
-    """Four panels: x1 and reference; x3 and x3d; torque u; FLR outputs Δk."""
-    plt = pyplot()
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+def trajectory_figure(traj: Trajectory, axes: Sequence[Any] | None = None) -> Figure:
+    """Draw a trajectory in four panels and return the figure (nothing is written).
+
+    Panels: ``x1`` and the reference ``x1d``; ``x3`` and ``x3d``; the torque ``u``; the
+    FLR outputs ``Δk``. States are drawn on the integration grid ``traj.t``, the
+    per-control-step signals as steps held over each control period (``traj.t_control``).
+
+    Parameters
+    ----------
+    traj : Trajectory
+    axes : sequence of 4 matplotlib Axes, optional
+        Draw into these (e.g. from ``pyplot.subplots(4, 1)``); by default a new
+        stand-alone figure (:func:`new_figure`) is made.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure of the axes; ``fig.axes`` are the four panels.
+    """
+    if axes is None:
+        fig, axs = new_figure(4, 1, figsize=(8, 9), sharex=True)
+        own = True
+    else:
+        axs = list(axes)
+        if len(axs) != 4:
+            raise ConfigError(f"trajectory plots need 4 axes, got {len(axs)}")
+        fig = axs[0].figure
+        own = False
     tc = traj.t_control
-    ax = axes[0]
+    ax = axs[0]
     ax.plot(traj.t, traj.states[:, 0], label="$x_1$ (link)")
     ax.step(tc, traj.signals["x1d"], where="post", ls="--", color="k", label="$x_{1d}$")
     ax.set_ylabel("link angle (rad)")
     ax.legend(loc="best")
-    ax = axes[1]
+    ax = axs[1]
     ax.plot(traj.t, traj.states[:, 2], label="$x_3$ (motor)")
     if np.isfinite(traj.signals["x3d"]).any():
         ax.step(tc, traj.signals["x3d"], where="post", ls="--", color="k", label="$x_{3d}$")
     ax.set_ylabel("motor angle (rad)")
     ax.legend(loc="best")
-    ax = axes[2]
+    ax = axs[2]
     ax.step(tc, traj.signals["u"], where="post", color="C3")
     ax.set_ylabel("torque u (N·m)")
-    ax = axes[3]
+    ax = axs[3]
     for key, lab in (("dkp1", r"$\Delta k_{p1}$"), ("dkd1", r"$\Delta k_{d1}$"),
                      ("dkp2", r"$\Delta k_{p2}$"), ("dkd2", r"$\Delta k_{d2}$")):
         ax.step(tc, traj.signals[key], where="post", label=lab)
     ax.set_ylabel("FLR output")
     ax.set_xlabel("time t (s)")
     ax.legend(loc="best", ncol=4, fontsize="small")
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
     status = "diverged" if traj.diverged else f"J = {traj.cost:.4g} rad"
-    fig.suptitle(f"{label(traj.controller.name)} — {traj.reference.kind} reference, "
-                 f"{traj.disturbance.kind} disturbance ({status})")
-    for a in axes:
+    if own:
+        fig.tight_layout(rect=(0, 0, 1, 0.96))
+        fig.suptitle(f"{label(traj.controller.name)} — {traj.reference.kind} reference, "
+                     f"{traj.disturbance.kind} disturbance ({status})")
+    for a in axs:
         a.grid(alpha=0.3)
-    return save_figure(fig, path, formats)
+    return fig
+
+
+def plot_trajectory(traj: Trajectory, path: str | Path, formats: Sequence[str] = ("png",)) -> list[Path]:
+    """Write :func:`trajectory_figure` as ``path`` with each suffix in ``formats``."""
+    return save_figure(trajectory_figure(traj), path, formats)
 
 
 def plot_comparison(
@@ -100,8 +180,7 @@ def plot_comparison(
     per-control-step signal (``u``, ``e1``, ``x3d``, ``dkp1`` …, drawn as held steps).
     ``xlim`` (s) shows only that time window (e.g. the transient of a step).
     """
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    fig, ax = new_figure(figsize=(8, 3.6))
     names = labels or [label(tr.controller.name) for tr in trajs]
     styles = ("-", "--", "-.", ":")
     for i, (tr, name) in enumerate(zip(trajs, names, strict=True)):
@@ -129,12 +208,11 @@ def plot_membership(domain: tuple[float, float], path: str | Path, *, xlabel: st
     """The five triangular membership functions over (and a little beyond) ``domain``."""
     from .fuzzy import TERMS, membership
 
-    plt = pyplot()
     lo, hi = domain
     pad = 0.15 * (hi - lo)
     x = np.linspace(lo - pad, hi + pad, 1201)
     mu = membership(x, domain)
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = new_figure(figsize=(7, 3.2))
     for i, term in enumerate(TERMS):
         ax.plot(x, mu[:, i], label=term)
     ax.axvspan(lo - pad, lo, color="0.9")
@@ -153,8 +231,7 @@ def plot_rule_table(table: np.ndarray, path: str | Path, *, title: str,
     """A 5 × 5 rule table, rows = term of e, columns = term of de, cells = output term."""
     from .fuzzy import TERMS
 
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(4.6, 4.2))
+    fig, ax = new_figure(figsize=(4.6, 4.2))
     ax.imshow(table, cmap="coolwarm", vmin=0, vmax=4)
     for i in range(5):
         for j in range(5):
@@ -171,8 +248,7 @@ def plot_convergence_curves(curves: dict[str, np.ndarray], path: str | Path, *, 
                             reference: float | None = None, reference_label: str = "",
                             formats: Sequence[str] = ("png",)) -> list[Path]:
     """Best cost so far vs episode; each value of ``curves`` is (n_seeds, n_episodes) or (n,)."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 3.8))
+    fig, ax = new_figure(figsize=(7, 3.8))
     for i, (name, arr) in enumerate(curves.items()):
         a = np.atleast_2d(np.asarray(arr, dtype=float))
         ep = np.arange(1, a.shape[1] + 1)

@@ -40,7 +40,8 @@ class Reference:
     amplitude : float
         ``A``, rad.
     switch_time : float
-        ``step``: time at which the reference returns to 0, s (the paper's 10 s).
+        ``step``: time at which the reference returns to 0, s (the paper's 10 s, the
+        length of its episodes); ``math.inf`` for a step that never switches back.
     omega : float
         ``sine``: angular frequency, rad/s.
     phase : float
@@ -62,8 +63,12 @@ class Reference:
     def __post_init__(self) -> None:
         if self.kind not in REFERENCES:
             raise ConfigError(f"unknown reference {self.kind!r}; choose one of {', '.join(REFERENCES)}")
-        for name in ("amplitude", "switch_time", "omega", "phase", "low"):
+        for name in ("amplitude", "omega", "phase", "low"):
             object.__setattr__(self, name, as_real(f"reference {name}", getattr(self, name)))
+        st = self.switch_time
+        if not (isinstance(st, (int, float, np.floating)) and not isinstance(st, bool) and st == math.inf):
+            st = as_real("reference switch_time", st)  # finite, or +inf: a step that stays on
+        object.__setattr__(self, "switch_time", float(st))
         object.__setattr__(self, "period", positive("reference period", self.period))
 
     @classmethod
@@ -82,9 +87,16 @@ class Reference:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> Reference:
-        """Build from a mapping; unknown keys are an error."""
+        """Build from a mapping; unknown keys are an error.
+
+        ``switch_time = None`` (how strict JSON stores ``inf``) means a step that never
+        switches back.
+        """
         check_keys("reference", data, cls.__dataclass_fields__)
-        return cls(**dict(data))
+        fields = dict(data)
+        if "switch_time" in fields and fields["switch_time"] is None:
+            fields["switch_time"] = math.inf
+        return cls(**fields)
 
     def to_array(self) -> NDArray[np.float64]:
         """Pack for the kernel: ``[kind, A, a, b]``."""

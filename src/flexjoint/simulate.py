@@ -17,8 +17,8 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,11 @@ from .references import Reference
 
 __all__ = [
     "MAX_SEED",
+    "SIGNAL_UNITS",
+    "STATE_NAMES",
+    "TIME_BASES",
     "BatchResult",
+    "EpisodeRecord",
     "SimConfig",
     "Trajectory",
     "simulate",
@@ -155,24 +159,62 @@ def _as_float_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
         raise ParameterError(f"{name} must be numbers, got {value!r}") from None
 
 
+def _seed_error_range(value: object) -> ParameterError:
+    return ParameterError(f"seeds must lie in [0, 2**63 - 1], got {value}")
+
+
+def _check_seed(value: Any) -> int:
+    """One seed as a Python int, checked exactly (no float rounding, no wrap-around)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"seeds must be integers, got the boolean {value!r}")
+    if isinstance(value, (int, np.integer)):
+        out = int(value)
+    elif isinstance(value, (float, np.floating)):
+        f = float(value)
+        if not math.isfinite(f) or f != math.floor(f):
+            raise ParameterError(f"seeds must be integers, got {value!r}")
+        out = int(f)  # exact: an integral float converts without rounding
+    else:
+        raise ParameterError(f"seeds must be integers, got {type(value).__name__} {value!r}")
+    if not 0 <= out <= MAX_SEED:
+        raise _seed_error_range(out)
+    return out
+
+
 def _check_seeds(seeds: ArrayLike) -> NDArray[np.int64]:
-    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-        seeds = [int(seeds)]
-    if isinstance(seeds, (list, tuple)) and all(
-        isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in seeds
-    ):
-        bad = [int(v) for v in seeds if not 0 <= int(v) <= MAX_SEED]
-        if bad:
-            raise ParameterError(f"seeds must lie in [0, 2**63 - 1], got {bad[0]}")
-    arr = np.asarray(seeds)
-    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.integer):
-        if np.issubdtype(arr.dtype, np.floating) and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)):
-            arr = arr.astype(np.float64)
-        else:
-            raise ParameterError(f"seeds must be integers, got {arr.dtype}")
-    if arr.size and (arr.min() < 0 or arr.max() > MAX_SEED):
-        raise ParameterError(f"seeds must lie in [0, 2**63 - 1], got {arr.min()} … {arr.max()}")
-    return arr.astype(np.int64)
+    """Disturbance seeds as ``int64``, every value checked before any conversion.
+
+    Integers and integral floats in ``[0, 2**63 - 1]`` are accepted; anything else
+    (booleans, fractions, NaN, ±inf, out-of-range values such as ``2.0**63``, text) is a
+    :class:`~flexjoint.errors.ParameterError`. Values are compared exactly (as Python
+    integers), so nothing is rounded, wrapped or cast with a warning.
+    """
+    if isinstance(seeds, (list, tuple)) and not any(isinstance(v, (list, tuple, np.ndarray)) for v in seeds):
+        return np.array([_check_seed(v) for v in seeds], dtype=np.int64)
+    if not isinstance(seeds, np.ndarray) and np.ndim(seeds) == 0 and not isinstance(seeds, (str, bytes)):
+        return np.array(_check_seed(seeds), dtype=np.int64)
+    try:
+        arr = np.asarray(seeds)
+    except (TypeError, ValueError, OverflowError):
+        raise ParameterError(f"seeds must be an integer or a 1-D array of integers, got {seeds!r}") from None
+    kind = arr.dtype.kind
+    if kind == "O":
+        flat = [_check_seed(v) for v in arr.ravel().tolist()]
+        return np.array(flat, dtype=np.int64).reshape(arr.shape)
+    if kind in "iu":
+        if arr.size and (arr.min() < 0 or arr.max() > MAX_SEED):
+            bad = arr[(arr < 0) | (arr > MAX_SEED)].ravel()[0]
+            raise _seed_error_range(int(bad))
+        return arr.astype(np.int64)
+    if kind == "f":
+        if arr.size and not (np.all(np.isfinite(arr)) and np.all(arr == np.floor(arr))):
+            raise ParameterError("seeds must be integers, got non-integral or non-finite floats")
+        # 2.0**63 is the smallest float above MAX_SEED (the float below it is 2**63 - 1024).
+        out_of_range = (arr < 0) | (arr >= 2.0**63)
+        if np.any(out_of_range):
+            raise _seed_error_range(int(arr[out_of_range].ravel()[0]))
+        return arr.astype(np.int64)
+    raise ParameterError(f"seeds must be integers, got {arr.dtype}")
 
 
 def _plants_array(plant: PlantParams | Sequence[PlantParams] | ArrayLike | None) -> NDArray[np.float64]:
@@ -194,27 +236,111 @@ def _plants_array(plant: PlantParams | Sequence[PlantParams] | ArrayLike | None)
     return arr
 
 
-@dataclass(frozen=True)
+#: Names of the four states, in ``states`` column order (rad, rad/s, rad, rad/s).
+STATE_NAMES: tuple[str, str, str, str] = ("x1", "x2", "x3", "x4")
+#: Disturbance columns of ``disturbance_values`` (rad/s²).
+DISTURBANCE_NAMES: tuple[str, str] = ("d1", "d2")
+#: Unit of every named signal of a :class:`Trajectory`.
+SIGNAL_UNITS: dict[str, str] = {
+    "x1": "rad", "x2": "rad/s", "x3": "rad", "x4": "rad/s", "d1": "rad/s²", "d2": "rad/s²",
+    "x1d": "rad", "x1d_dot": "rad/s", "e1": "rad", "x3d": "rad", "u": "N·m",
+    "dkp1": "1", "dkd1": "1", "dkp2": "1", "dkd2": "1",
+}
+#: Time base of every named signal: ``"t"`` (the integration grid, ``t_j = j dt``) or
+#: ``"t_control"`` (the control instants ``t_n = n Tc``; the value is held until ``t_{n+1}``).
+#: ``d1, d2`` apply over each integration step, so they live on ``t[:-1]``.
+TIME_BASES: dict[str, str] = {
+    **dict.fromkeys(STATE_NAMES, "t"), **dict.fromkeys(DISTURBANCE_NAMES, "t"),
+    **dict.fromkeys(CONTROL_SIGNALS, "t_control"),
+}
+
+
+def _equal(a: Any, b: Any) -> bool:
+    """Value equality that never raises: arrays elementwise (NaN equals NaN), recursively."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        if not (isinstance(a, np.ndarray) and isinstance(b, np.ndarray)) or a.shape != b.shape:
+            return False
+        nan_ok = a.dtype.kind in "fc" and b.dtype.kind in "fc"
+        try:
+            return bool(np.array_equal(a, b, equal_nan=nan_ok))
+        except (TypeError, ValueError):
+            return False
+    if type(a) is not type(b) and not (isinstance(a, (int, float)) and isinstance(b, (int, float))):
+        return False
+    if isinstance(a, float) or isinstance(b, float):
+        return bool(a == b or (math.isnan(a) and math.isnan(b)))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
+    if is_dataclass(a) and not isinstance(a, type):
+        return all(_equal(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):  # pragma: no cover - defensive
+        return False
+
+
+def _dataclass_eq(self: Any, other: Any) -> Any:
+    """``__eq__`` of the result dataclasses: every field by :func:`_equal`."""
+    if type(other) is not type(self):
+        return NotImplemented
+    return all(_equal(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
+
+
+def _install_extra(what: str, extra: str, package: str) -> ConfigError:
+    return ConfigError(f"{what} needs {package}: pip install 'flexjoint[{extra}]'")
+
+
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """One simulated episode.
+
+    Every named signal is an attribute (``traj.x1``, ``traj.u``, ``traj.d1``) on one
+    documented time base (:data:`TIME_BASES`, :meth:`time_of`):
+
+    ==========================================  ===============  ====================================
+    signals                                     time base        values
+    ==========================================  ===============  ====================================
+    ``x1, x2, x3, x4`` (``states``)             ``t``            at the integration-grid points
+    ``d1, d2`` (``disturbance_values``)         ``t[:-1]``       applied over ``[t_j, t_{j+1})``
+    ``x1d, x1d_dot, e1, x3d, u, dk…`` (signals) ``t_control``    at ``t_n``, held until ``t_{n+1}``
+    ==========================================  ===============  ====================================
 
     Attributes
     ----------
     controller : ControllerSpec
         Controller and gains used.
+    reference, disturbance : Reference, Disturbance
+        Models used.
+    seed : int
+        Disturbance seed.
+    plant : PlantParams
+    config : SimConfig
+    x0 : tuple of 4 float
+        Initial state (rad, rad/s, rad, rad/s).
     t : ndarray, shape (S,)
-        Integration-grid times, s (``S = n_steps + 1`` unless the episode diverged).
+        Integration-grid times ``t_j = j dt``, s (``S = n_steps + 1`` unless the episode
+        diverged).
     states : ndarray, shape (S, 4)
         ``x1 … x4`` on that grid (rad, rad/s, rad, rad/s).
     t_control : ndarray, shape (N,)
-        Control instants ``t_n``, s.
-    signals : dict of ndarray
+        Control instants ``t_n = n Tc``, s.
+    signals : dict of ndarray, each shape (N,)
         Per control step: ``x1d, x1d_dot, e1, x3d, u, dkp1, dkd1, dkp2, dkd2``
         (``x3d`` is NaN for single-pd).
     disturbance_values : ndarray, shape (S - 1, 2)
         ``(d1, d2)`` applied over each integration step, rad/s².
     metrics : Metrics
         Cost and derived metrics.
+
+    Notes
+    -----
+    Two trajectories are equal (``==``) when every field is: arrays elementwise with NaN
+    equal to NaN (``x3d`` of single-pd), so two runs of the same episode compare equal.
+    Comparing never raises; trajectories are not hashable.
     """
 
     controller: ControllerSpec
@@ -231,6 +357,9 @@ class Trajectory:
     disturbance_values: NDArray[np.float64]
     metrics: Metrics = field(repr=False)
 
+    __eq__ = _dataclass_eq
+    __hash__ = None  # type: ignore[assignment]  # holds arrays: compared by value, not hashable
+
     @property
     def cost(self) -> float:
         """The paper's cost ``J`` (rad), ``+inf`` if diverged."""
@@ -242,19 +371,144 @@ class Trajectory:
         return self.metrics.diverged
 
     def __getattr__(self, name: str) -> NDArray[np.float64]:
-        signals = self.__dict__.get("signals", {})
+        d = self.__dict__
+        if name in STATE_NAMES and "states" in d:
+            return d["states"][:, STATE_NAMES.index(name)]
+        if name in DISTURBANCE_NAMES and "disturbance_values" in d:
+            return d["disturbance_values"][:, DISTURBANCE_NAMES.index(name)]
+        signals = d.get("signals", {})
         if name in signals:
             return signals[name]
-        raise AttributeError(name)
+        raise AttributeError(
+            f"{type(self).__name__!r} object has no attribute {name!r}"
+            + (f"; signals are {', '.join(TIME_BASES)}" if not name.startswith("_") else "")
+        )
+
+    def __dir__(self) -> list[str]:
+        return sorted({*super().__dir__(), *TIME_BASES})
+
+    def time_of(self, name: str) -> NDArray[np.float64]:
+        """The times (s) at which signal ``name`` is given (its :data:`TIME_BASES` entry).
+
+        ``x1 … x4``: ``t``; ``d1, d2``: ``t[:-1]`` (each value holds over one integration
+        step); ``x1d, x1d_dot, e1, x3d, u, dk…``: ``t_control`` (each holds over one
+        control period).
+        """
+        if name not in TIME_BASES:
+            raise ConfigError(f"unknown signal {name!r}; choose one of {', '.join(TIME_BASES)}")
+        if TIME_BASES[name] == "t_control":
+            return self.t_control
+        return self.t[:-1] if name in DISTURBANCE_NAMES else self.t
+
+    def _held_control(self) -> NDArray[np.int64]:
+        """Index of the control step in force at each integration-grid point (zero-order hold)."""
+        spc = self.config.steps_per_control
+        return np.minimum(np.arange(self.t.size) // spc, max(self.t_control.size - 1, 0))
 
     def control_rate_table(self) -> tuple[list[str], NDArray[np.float64]]:
         """Columns and rows sampled at the control instants (states at ``t_n``)."""
         spc = self.config.steps_per_control
         n = self.t_control.size
         idx = np.minimum(np.arange(n) * spc, self.states.shape[0] - 1)
-        cols = ["t", "x1", "x2", "x3", "x4", *CONTROL_SIGNALS]
+        cols = ["t", *STATE_NAMES, *CONTROL_SIGNALS]
         data = np.column_stack([self.t_control, self.states[idx]] + [self.signals[c] for c in CONTROL_SIGNALS])
         return cols, data
+
+    def to_pandas(self, grid: str = "control") -> Any:
+        """The trajectory as a :class:`pandas.DataFrame` indexed by time ``t`` (s).
+
+        Parameters
+        ----------
+        grid : {"control", "integration"}
+            ``"control"`` (default): one row per control instant ``t_n``, the columns of
+            :meth:`to_csv` (states sampled at ``t_n``). ``"integration"``: one row per
+            integration-grid point ``t_j``: ``x1 … x4``, ``d1, d2`` (NaN in the last row,
+            where no step follows) and every control signal held from its ``t_n``.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``df.attrs["units"]`` maps each column to its unit.
+
+        Raises
+        ------
+        ConfigError
+            If pandas is not installed (``pip install 'flexjoint[pandas]'``).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise _install_extra("Trajectory.to_pandas", "pandas", "pandas") from None
+        if grid == "control":
+            cols, data = self.control_rate_table()
+            df = pd.DataFrame(data[:, 1:], columns=cols[1:], index=pd.Index(data[:, 0], name="t"))
+        elif grid == "integration":
+            d = np.vstack([self.disturbance_values, np.full((1, 2), np.nan)])[: self.t.size]
+            held = self._held_control()
+            columns: dict[str, NDArray[np.float64]] = {n: self.states[:, i] for i, n in enumerate(STATE_NAMES)}
+            columns.update({n: d[:, i] for i, n in enumerate(DISTURBANCE_NAMES)})
+            if self.t_control.size:
+                columns.update({c: self.signals[c][held] for c in CONTROL_SIGNALS})
+            df = pd.DataFrame(columns, index=pd.Index(self.t, name="t"))
+        else:
+            raise ConfigError(f"unknown grid {grid!r}; choose 'control' or 'integration'")
+        df.attrs["units"] = {c: SIGNAL_UNITS[c] for c in df.columns}
+        return df
+
+    def to_response(self) -> Any:
+        """The episode as python-control's :class:`control.TimeResponseData`.
+
+        The closed loop seen as a system with inputs ``x1d`` (the reference as the
+        controller sampled it, held over each control period), ``d1, d2`` (as applied
+        over each integration step); states ``x1 … x4``; outputs ``x1 … x4`` and the
+        torque ``u`` (held). Everything is on the integration grid :attr:`t`; the last
+        point repeats the previous input values. The labels are the flexjoint names,
+        the same as those of :meth:`flexjoint.analysis.Linearization.to_ss`, so
+        ``resp.outputs`` can be compared with a linear model's response row by row.
+
+        Returns
+        -------
+        control.TimeResponseData
+            ``time`` (S,), ``states`` (4, S), ``inputs`` (3, S), ``outputs`` (5, S).
+        """
+        import control
+
+        held = self._held_control()
+        n = self.t.size
+        if self.t_control.size:
+            x1d = self.signals["x1d"][held]
+            u = self.signals["u"][held]
+        else:  # pragma: no cover - an episode always has its first control step
+            x1d = u = np.full(n, np.nan)
+        d = self.disturbance_values
+        d_full = np.vstack([d, d[-1:]]) if d.shape[0] else np.zeros((n, 2))
+        d_full = d_full[:n]
+        return control.TimeResponseData(
+            self.t, np.vstack([self.states.T, u]), states=self.states.T,
+            inputs=np.vstack([x1d, d_full.T]),
+            output_labels=[*STATE_NAMES, "u"], state_labels=list(STATE_NAMES),
+            input_labels=["x1d", *DISTURBANCE_NAMES], issiso=False,
+            title=f"flexjoint {self.controller.name}: {self.reference.kind} reference, "
+                  f"{self.disturbance.kind} disturbance (seed {self.seed})",
+            sysname=f"flexjoint {self.controller.name}",
+            success=not self.diverged, message="diverged" if self.diverged else None,
+        )
+
+    def plot(self, axes: Sequence[Any] | None = None) -> Any:
+        """Draw the trajectory and return the Matplotlib figure (nothing is written).
+
+        Four panels (``x1`` and ``x1d``; ``x3`` and ``x3d``; ``u``; the FLR outputs) on a
+        stand-alone figure, or into four given ``axes``; the Matplotlib backend is never
+        changed. Save it with ``fig.savefig("run.png")``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            ``fig.axes`` are the four panels.
+        """
+        from .plots import trajectory_figure
+
+        return trajectory_figure(self, axes)
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the control-rate table to ``path`` (CSV, 17 significant digits)."""
@@ -272,17 +526,24 @@ class Trajectory:
         d = np.vstack([self.disturbance_values, np.full((1, 2), np.nan)])[: self.t.size]
         with path.open("w", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
-            writer.writerow(["t", "x1", "x2", "x3", "x4", "d1", "d2"])
+            writer.writerow(["t", *STATE_NAMES, *DISTURBANCE_NAMES])
             for row in np.column_stack([self.t, self.states, d]):
                 writer.writerow([repr(float(v)) for v in row])
         return path
 
     def to_dict(self) -> dict[str, Any]:
-        """Configuration and metrics as a strict-JSON-safe dictionary."""
+        """Configuration and metrics as a strict-JSON-safe dictionary.
+
+        A step reference that never switches back (``switch_time = inf``) is stored as
+        ``null`` (:meth:`Reference.from_mapping` reads it back as ``inf``).
+        """
+        ref = self.reference.to_dict()
+        if not math.isfinite(ref["switch_time"]):
+            ref["switch_time"] = None
         return {
             "controller": self.controller.name,
             "gains": self.controller.to_mapping(),
-            "reference": self.reference.to_dict(),
+            "reference": ref,
             "disturbance": self.disturbance.to_dict(),
             "seed": self.seed,
             "plant": self.plant.to_dict(),
@@ -313,8 +574,51 @@ class Trajectory:
 
 
 @dataclass(frozen=True)
+class EpisodeRecord:
+    """One episode of a :class:`BatchResult` run without ``record=True``.
+
+    Attributes
+    ----------
+    index : int
+        Position ``b`` in the batch.
+    controller : ControllerSpec
+    plant : PlantParams
+    x0 : tuple of 4 float
+        Initial state (rad, rad/s, rad, rad/s).
+    seed : int
+        Disturbance seed.
+    cost : float
+        Cost ``J`` (rad); ``+inf`` if diverged.
+    diverged : bool
+    n_control_done : int
+        Control steps started before the episode ended.
+    n_states : int
+        Integration-grid points reached (``n_steps + 1`` if it ran to the end).
+    final_state : tuple of 4 float
+        Last valid state.
+    """
+
+    index: int
+    controller: ControllerSpec
+    plant: PlantParams
+    x0: tuple[float, float, float, float]
+    seed: int
+    cost: float
+    diverged: bool
+    n_control_done: int
+    n_states: int
+    final_state: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
 class BatchResult:
     """Result of :func:`simulate_batch`.
+
+    A batch is a sequence of its episodes: ``len(res)``, ``res[b]`` (negative indices
+    and slices too) and ``for episode in res``. Each item is a :class:`Trajectory` when
+    the batch was run with ``record=True``, else an :class:`EpisodeRecord`. Two results
+    are equal (``==``) when every field is (arrays elementwise, NaN equal to NaN);
+    comparing never raises.
 
     Attributes
     ----------
@@ -349,24 +653,69 @@ class BatchResult:
     disturbance: Disturbance
     config: SimConfig
 
+    __eq__ = _dataclass_eq
+    __hash__ = None  # type: ignore[assignment]  # holds arrays: compared by value, not hashable
+
     def __len__(self) -> int:
         return int(self.cost.shape[0])
+
+    @property
+    def recorded(self) -> bool:
+        """Whether full trajectories were kept (``record=True``)."""
+        return self.states is not None and self.signals is not None and self.disturbance_values is not None
+
+    def _index(self, b: Any) -> int:
+        if isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer)):
+            raise TypeError(f"batch indices must be integers or slices, not {type(b).__name__}")
+        n = len(self)
+        i = int(b)
+        if not -n <= i < n:
+            raise IndexError(f"episode index {i} out of range for a batch of {n}")
+        return i % n
+
+    def __getitem__(self, b: Any) -> Any:
+        if isinstance(b, slice):
+            return [self[i] for i in range(*b.indices(len(self)))]
+        i = self._index(b)
+        return self.trajectory(i) if self.recorded else self.episode(i)
+
+    def __iter__(self) -> Iterator[Any]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def _spec(self, b: int) -> ControllerSpec:
+        name = self.controllers[b]
+        flat = dict(zip(GAIN_FIELDS, self.gains[b].tolist(), strict=True))
+        need = ControllerSpec.flat_fields(name)
+        return ControllerSpec.from_flat(name, {k: flat[k] for k in need})
+
+    def _plant(self, b: int) -> PlantParams:
+        return PlantParams(**dict(zip(PLANT_FIELDS, self.plants[b].tolist(), strict=True)))
+
+    def episode(self, b: int = 0) -> EpisodeRecord:
+        """Episode ``b`` as an :class:`EpisodeRecord` (with or without ``record=True``)."""
+        i = self._index(b)
+        return EpisodeRecord(
+            index=i, controller=self._spec(i), plant=self._plant(i),
+            x0=tuple(float(v) for v in self.x0[i]),  # type: ignore[arg-type]
+            seed=int(self.seeds[i]), cost=float(self.cost[i]), diverged=bool(self.diverged[i]),
+            n_control_done=int(self.n_control_done[i]), n_states=int(self.n_states[i]),
+            final_state=tuple(float(v) for v in self.final_state[i]),  # type: ignore[arg-type]
+        )
 
     def trajectory(self, b: int = 0) -> Trajectory:
         """Episode ``b`` as a :class:`Trajectory` (requires ``record=True``)."""
         if self.states is None or self.signals is None or self.disturbance_values is None:
             raise ConfigError("trajectories were not recorded; call simulate_batch(..., record=True)")
+        b = self._index(b)
         ns = int(self.n_states[b])
         nc = int(self.n_control_done[b])
         cfg = self.config
-        name = self.controllers[b]
-        flat = dict(zip(GAIN_FIELDS, self.gains[b].tolist(), strict=True))
-        need = ControllerSpec.flat_fields(name)
-        spec = ControllerSpec.from_flat(name, {k: flat[k] for k in need})
+        spec = self._spec(b)
         sig = {c: self.signals[b, :nc, i].copy() for i, c in enumerate(CONTROL_SIGNALS)}
         t: NDArray[np.float64] = np.arange(ns, dtype=np.float64) * cfg.dt
         t_control: NDArray[np.float64] = np.arange(nc, dtype=np.float64) * cfg.control_period
-        plant = PlantParams(**dict(zip(PLANT_FIELDS, self.plants[b].tolist(), strict=True)))
+        plant = self._plant(b)
         step = None
         horizon = cfg.duration
         if self.reference.kind == "step":
@@ -501,6 +850,45 @@ def simulate_batch(
     )
 
 
+def _single_x0(x0: ArrayLike | None) -> NDArray[np.float64] | None:
+    """``x0`` of one episode: shape (4,), or a clear error for anything batch-shaped or empty."""
+    if x0 is None:
+        return None
+    arr = _as_float_array("x0", x0)
+    if arr.shape == (4,):
+        return arr
+    if arr.ndim == 2 and arr.shape[1] == 4 and arr.shape[0] == 0:
+        raise ParameterError("x0 has shape (0, 4): no initial state; give 4 numbers (x1, x2, x3, x4)")
+    if arr.ndim == 2 and arr.shape[1] == 4:
+        raise ParameterError(
+            f"simulate runs one episode, but x0 has shape {arr.shape} ({arr.shape[0]} initial states); "
+            "give one state of shape (4,), or use simulate_batch for several"
+        )
+    raise ParameterError(f"x0 must have shape (4,): the numbers x1, x2, x3, x4; got shape {arr.shape}")
+
+
+def _single_plant(plant: Any) -> PlantParams | None:
+    """``plant`` of one episode, or a clear error for a list of plants."""
+    if plant is None or isinstance(plant, PlantParams):
+        return plant
+    if isinstance(plant, (Sequence, np.ndarray)) and not isinstance(plant, (str, bytes)):
+        n = len(plant)
+        if n and all(isinstance(p, PlantParams) for p in plant):
+            raise ConfigError(
+                f"simulate runs one episode, but plant is a sequence of {n} PlantParams; "
+                "give one PlantParams, or use simulate_batch for several"
+            )
+        arr = _as_float_array("plant", plant)
+        if arr.ndim == 2:
+            raise ConfigError(
+                f"simulate runs one episode, but plant is an array of shape {arr.shape}; "
+                "give one PlantParams, or use simulate_batch for several"
+            )
+        if arr.shape == (len(PLANT_FIELDS),):
+            return PlantParams(**dict(zip(PLANT_FIELDS, arr.tolist(), strict=True)))
+    raise ConfigError(f"plant must be PlantParams (or None for the paper's), got {type(plant).__name__}")
+
+
 def simulate(
     spec: ControllerSpec,
     *,
@@ -518,24 +906,41 @@ def simulate(
     spec : ControllerSpec
         Controller and gains.
     reference : str or Reference
-        ``"step"`` (default), ``"sine"``, ``"square"`` or a :class:`Reference`.
+        ``"step"`` (default), ``"sine"``, ``"square"`` or a :class:`Reference`. The
+        default step returns to 0 at 10 s (the paper's); for a longer episode with a
+        constant step give ``Reference("step", switch_time=math.inf)``.
     disturbance : str or Disturbance
         ``"none"`` (default), ``"uniform"`` (±10 rad/s² every Euler step), … .
     seed : int
-        Disturbance seed.
+        Disturbance seed, ``0 … 2**63 - 1``.
     plant : PlantParams, optional
         Plant parameters (the paper's by default).
     x0 : array_like, shape (4,), optional
         Initial state; zero by default.
     config : SimConfig, optional
         Time grid and integrator.
+
+    Raises
+    ------
+    ConfigError, ParameterError
+        For bad input, including batch-shaped input (several initial states or plants),
+        which :func:`simulate_batch` takes.
     """
+    if isinstance(spec, Sequence) and not isinstance(spec, str) and spec and all(
+            isinstance(s, ControllerSpec) for s in spec):
+        raise ConfigError(
+            f"simulate runs one episode, but got a sequence of {len(spec)} ControllerSpecs; "
+            "use simulate_batch for several"
+        )
     if not isinstance(spec, ControllerSpec):
         raise ConfigError(f"simulate needs a ControllerSpec, got {type(spec).__name__}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ParameterError(f"seed must be an integer, got {seed!r}")
+        raise ParameterError(
+            f"seed must be an integer, got {seed!r}"
+            + ("; use simulate_batch for several seeds" if np.ndim(seed) else "")
+        )
     res = simulate_batch(
-        spec, plant=plant, x0=x0, seeds=seed, reference=reference, disturbance=disturbance,
-        config=config, record=True, parallel=False,
+        spec, plant=_single_plant(plant), x0=_single_x0(x0), seeds=seed, reference=reference,
+        disturbance=disturbance, config=config, record=True, parallel=False,
     )
     return res.trajectory(0)

@@ -165,12 +165,9 @@ def plot_convergence(
     if labels is not None:
         names = list(labels)
 
-    import matplotlib
+    from ..plots import new_figure  # a stand-alone figure: the user's backend is left alone
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), constrained_layout=True)
+    fig, ax = new_figure(figsize=(6.4, 4.0), layout="constrained")
     try:
         for i, (g, name) in enumerate(zip(groups, names, strict=True)):
             cd = convergence_data(g)
@@ -199,5 +196,5 @@ def plot_convergence(
             fig.savefig(target, dpi=150)
             written.append(target)
     finally:
-        plt.close(fig)
+        fig.clear()
     return written
