@@ -600,3 +600,106 @@ def test_analyze_validation() -> None:
         analyze("pd-pd")  # type: ignore[arg-type]
     with pytest.raises(ConfigError):
         analyze_to_json({})  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- python-control: to_ss, step_response
+from flexjoint.analysis import step_response  # noqa: E402
+
+SS_CONTROLLERS = ("pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "single-pd")
+
+
+@pytest.mark.parametrize("name", SS_CONTROLLERS)
+def test_reference_and_disturbance_gains_against_finite_differences(name: str) -> None:
+    """K_ref = ∂u/∂x1d and B_d = ∂f/∂d against central differences of the compiled functions."""
+    spec = paper_preset(name)
+    lin = linearize(spec)
+    x, r = np.array(lin.equilibrium.x), lin.equilibrium.set_point
+    p = PA
+    dom = DOM
+    g = spec.to_array()
+    h = 1e-6
+
+    def law(x1d: float) -> float:
+        return float(control_law(spec.mode, *x, x1d, 0.0, g, p, dom)[0])
+
+    assert lin.K_ref == pytest.approx((law(r + h) - law(r - h)) / (2 * h), rel=1e-6)
+    for j in range(2):
+        d = np.zeros(2)
+        d[j] = h
+        fd = (np.array(plant_rhs(*x, lin.equilibrium.u, *d, p)) - np.array(plant_rhs(*x, lin.equilibrium.u, *-d, p)))
+        np.testing.assert_allclose(lin.B_d[:, j], fd / (2 * h), atol=1e-8)
+
+
+@pytest.mark.parametrize("name", SS_CONTROLLERS)
+def test_to_ss_matrices_and_names(name: str) -> None:
+    import control
+
+    lin = linearize(paper_preset(name))
+    cont = lin.to_ss()
+    assert isinstance(cont, control.StateSpace) and cont.dt == 0
+    np.testing.assert_array_equal(cont.A, lin.A_cl)
+    np.testing.assert_array_equal(cont.B[:, 0], np.array(lin.B) * lin.K_ref)
+    np.testing.assert_array_equal(cont.C[4], lin.K)
+    assert cont.input_labels == ["x1d", "d1", "d2"] and cont.output_labels == ["x1", "x2", "x3", "x4", "u"]
+    assert cont.state_labels == ["x1", "x2", "x3", "x4"]
+    opened = lin.to_ss(loop="open")
+    np.testing.assert_array_equal(opened.A, lin.A)
+    assert opened.input_labels == ["u", "d1", "d2"]
+    for method in ("zoh", "euler", "rk4"):
+        dm = discretize(lin, method)
+        sys_d = lin.to_ss(method)
+        assert sys_d.dt == 0.05
+        np.testing.assert_allclose(sys_d.A, dm.M, rtol=0, atol=1e-12 * max(1.0, np.abs(dm.M).max()))
+        np.testing.assert_allclose(np.sort_complex(control.poles(sys_d)), np.sort_complex(np.array(dm.eigs)),
+                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(lin.to_ss(method, loop="open").A, dm.Phi)
+    with pytest.raises(ConfigError, match="discretization"):
+        lin.to_ss("tustin")
+    with pytest.raises(ConfigError, match="loop"):
+        lin.to_ss(loop="half")
+
+
+@pytest.mark.parametrize("name", ("pd-pd", "fuzzy-fuzzy", "pd-fuzzy"))
+@pytest.mark.parametrize("method", (None, "zoh", "euler", "rk4"))
+def test_step_response_equals_python_controls(name: str, method: str | None) -> None:
+    import control
+
+    spec = paper_preset(name)
+    mine = step_response(spec, 4.0, method=method)
+    theirs = control.step_response(linearize(spec).to_ss(method), mine.time, input_indices=0)
+    np.testing.assert_allclose(mine.outputs, np.squeeze(theirs.outputs), rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(mine.states, np.squeeze(theirs.states), rtol=1e-8, atol=1e-9)
+    assert mine.output_labels == ["x1", "x2", "x3", "x4", "u"]
+    assert mine.outputs[0, -1] == pytest.approx(1.0, abs=1e-3)  # the cascades track without offset
+
+
+def test_step_response_times() -> None:
+    spec = paper_preset("pd-pd")
+    lin = linearize(spec)
+    r = lin.step_response([0.0, 0.013, 0.1, 0.5])  # uneven continuous times
+    ref = lin.step_response(0.5).outputs[:, [0, 20, 100]]  # dt grid: 0, 0.1, 0.5 s
+    np.testing.assert_allclose(r.outputs[:, [0, 2, 3]], ref, rtol=1e-10, atol=1e-12)
+    assert lin.step_response(None, "euler").time[-1] == pytest.approx(10.0)
+    with pytest.raises(ParameterError, match="whole numbers"):
+        lin.step_response([0.0, 0.07], "euler")
+    with pytest.raises(ParameterError, match="increasing"):
+        lin.step_response([0.1, 0.0])
+
+
+@pytest.mark.parametrize("name", ("pd-pd", "fuzzy-fuzzy"))
+def test_sampled_step_response_matches_the_simulator_for_a_small_step(name: str) -> None:
+    """The Euler map's step response against the nonlinear simulator: a 1e-4 rad step at rest."""
+    from flexjoint import simulate
+
+    spec = paper_preset(name)
+    lin = linearize(spec, set_point=1.0)
+    delta = 1e-4
+    traj = simulate(spec, x0=np.array(lin.equilibrium.x), reference=Reference("step", 1.0 + delta,
+                    switch_time=math.inf), config=SimConfig(duration=4.0))
+    resp = step_response(spec, 4.0, set_point=1.0, method="euler")
+    sampled = traj.states[:: traj.config.steps_per_control][: resp.time.size]
+    deviation = (sampled - np.array(lin.equilibrium.x)) / delta
+    scale = np.abs(resp.states).max(axis=1)
+    np.testing.assert_allclose(deviation.T, resp.states[:, : sampled.shape[0]], atol=2e-3 * scale.max())
+    np.testing.assert_allclose((traj.u - lin.equilibrium.u) / delta, resp.outputs[4, : traj.u.size],
+                               atol=2e-3 * np.abs(resp.outputs[4]).max())

@@ -10,7 +10,8 @@ result is checked numerically against the compiled plant and control law.
   Jacobian without the paper's ``x3d' = 0``.
 * :func:`equilibrium`, :func:`linearize`, :func:`discretize` — the true closed loop
   about its equilibrium: continuous, exact zero-order hold, and the simulator's
-  10-step Euler map.
+  10-step Euler map; :meth:`Linearization.to_ss` as a python-control ``StateSpace`` and
+  :func:`step_response` (python-control's ``TimeResponseData``).
 * :func:`fuzzy_corners` — frozen-gain corners of the FLR output box.
 * :func:`region_of_attraction` — grid of initial states by batch simulation.
 * :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check.
@@ -39,6 +40,7 @@ from .linear import (
     linearize,
     paper_jacobian,
     period_matrices,
+    step_response,
     theorem1_conditions,
     transfer_function,
     worst_case_gains,
@@ -77,6 +79,7 @@ __all__ = [
     "plot_regions",
     "region_of_attraction",
     "spectral_radius_batch",
+    "step_response",
     "theorem1_conditions",
     "transfer_function",
     "worst_case_gains",

@@ -22,7 +22,7 @@ import cmath
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
@@ -57,6 +57,7 @@ __all__ = [
     "fuzzy_corners",
     "linearize",
     "paper_jacobian",
+    "step_response",
     "transfer_function",
     "zero_error_adjustments",
 ]
@@ -556,6 +557,16 @@ class Linearization:
         central finite differences (step ``h``) of the compiled
         :func:`~flexjoint.plant.plant_rhs` and
         :func:`~flexjoint.controllers.control_law` (which includes the FLRs).
+    K_ref : float
+        ``∂u/∂x1d`` at the equilibrium, N·m/rad (the law is affine in ``x1d``; for the
+        cascades ``(kp1 + Δkp1(0)) I_l (1 + (kp2 + Δkp2(0))/k)``, for single-pd ``kp``).
+    B_d : ndarray, shape (4, 2)
+        ``∂f/∂(d1, d2)``: where the disturbances enter (1 in the ``x2'`` and ``x4'`` rows).
+
+    Notes
+    -----
+    :meth:`to_ss` gives these matrices as a python-control ``StateSpace`` (continuous or
+    sampled), :meth:`step_response` the response to a reference step.
     """
 
     controller: str
@@ -568,11 +579,181 @@ class Linearization:
     A_cl: NDArray[np.float64]
     eigs: tuple[complex, ...]
     fd_error: dict[str, float]
+    K_ref: float = math.nan
+    B_d: NDArray[np.float64] = field(default_factory=lambda: _readonly(np.zeros((4, 2))))
 
     @property
     def max_real_eig(self) -> float:
         """Largest real part of the continuous eigenvalues, 1/s (< 0: stable)."""
         return max(z.real for z in self.eigs)
+
+    def _io_matrices(
+        self, method: str | None, control_period: float, dt: float, loop: str
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
+        """``(A, B, C, D, dt)`` of :meth:`to_ss` (``dt = 0`` for continuous time)."""
+        if loop not in ("closed", "open"):
+            raise ConfigError(f"unknown loop {loop!r}; choose 'closed' or 'open'")
+        if loop == "closed" and not math.isfinite(self.K_ref):
+            raise ConfigError("this Linearization has no reference gain K_ref; make it with linearize()")
+        if method is not None and method not in DISCRETIZATIONS:
+            raise ConfigError(
+                f"unknown discretization {method!r}; choose None (continuous) or one of {', '.join(DISCRETIZATIONS)}"
+            )
+        a = np.array(self.A)
+        b = np.array(self.B)
+        bd = np.array(self.B_d)
+        k = np.array(self.K)
+        if method is None:
+            phi, gam, gam_d, ts = a, b, bd, 0.0
+        else:
+            phi, gam = period_matrices(a, b, method, control_period, dt)
+            gam_d = np.column_stack([period_matrices(a, bd[:, j], method, control_period, dt)[1]
+                                     for j in range(bd.shape[1])])
+            ts = float(control_period)
+        if loop == "open":
+            return phi, np.column_stack([gam, gam_d]), np.eye(4), np.zeros((4, 3)), ts
+        # δu = K δx + K_ref δx1d (held over the period when sampled)
+        state = phi + np.outer(gam, k) if method is not None else a + np.outer(b, k)
+        b_in = np.column_stack([gam * self.K_ref, gam_d])
+        c = np.vstack([np.eye(4), k[None, :]])
+        d = np.zeros((5, 3))
+        d[4, 0] = self.K_ref
+        return state, b_in, c, d, ts
+
+    def to_ss(
+        self, method: str | None = None, control_period: float = 0.05, dt: float = 0.005, *,
+        loop: str = "closed",
+    ) -> Any:
+        """The linearized loop as a python-control :class:`control.StateSpace`.
+
+        All signals are deviations from the equilibrium (``δx = x - x*``, ``δx1d = x1d -
+        set_point``, ``δu = u - u*``).
+
+        Parameters
+        ----------
+        method : {None, "zoh", "euler", "rk4"}
+            ``None``: continuous time (the law acting continuously). Otherwise the
+            sampled-data map of one control period (:func:`discretize`): the torque and
+            the inputs held over each period, ``dt = control_period`` in the result.
+            ``euler`` is the simulator's own map (10 forward-Euler steps).
+        control_period, dt : float
+            ``Tc`` and the integration step, s (sampled maps only).
+        loop : {"closed", "open"}
+            ``"closed"`` (default): inputs ``x1d, d1, d2`` (rad, rad/s², rad/s²), states
+            and outputs ``x1 … x4`` plus the output ``u`` (N·m). ``"open"``: the plant
+            alone, inputs ``u, d1, d2``, outputs ``x1 … x4``.
+
+        Returns
+        -------
+        control.StateSpace
+            Named states, inputs and outputs (``sys.input_labels`` …).
+
+        Notes
+        -----
+        In the sampled maps ``d1, d2`` are held over the whole control period (exact for
+        constant disturbances; the simulator's ``uniform`` disturbance is redrawn every
+        Euler step instead).
+
+        Examples
+        --------
+        >>> import control
+        >>> from flexjoint import paper_preset
+        >>> from flexjoint.analysis import linearize
+        >>> lin = linearize(paper_preset("pd-pd"))
+        >>> sys = lin.to_ss("euler")
+        >>> sys.dt, sys.input_labels, sys.output_labels
+        (0.05, ['x1d', 'd1', 'd2'], ['x1', 'x2', 'x3', 'x4', 'u'])
+        >>> bool(max(abs(control.poles(sys))) < 1)
+        True
+        """
+        import control
+
+        from ..simulate import STATE_NAMES
+
+        a, b, c, d, ts = self._io_matrices(method, control_period, dt, loop)
+        inputs = ["x1d", "d1", "d2"] if loop == "closed" else ["u", "d1", "d2"]
+        outputs = [*STATE_NAMES, "u"] if loop == "closed" else list(STATE_NAMES)
+        where = "continuous" if method is None else method
+        return control.ss(a, b, c, d, ts, inputs=inputs, outputs=outputs, states=list(STATE_NAMES),
+                          name=f"flexjoint {self.controller} {loop} loop ({where})")
+
+    def step_response(
+        self, T: float | ArrayLike | None = None, method: str | None = None,
+        control_period: float = 0.05, dt: float = 0.005,
+    ) -> Any:
+        """Response of the linearized closed loop to a unit step of the reference ``x1d``.
+
+        The analogue of ``control.step_response(self.to_ss(method), T, input=0)``, computed
+        here without python-control: in continuous time exactly, by the matrix
+        exponential of ``[[A_cl, b], [0, 0]]`` over each time step; sampled, by iterating
+        the one-period map.
+
+        Parameters
+        ----------
+        T : float or array_like, optional
+            Final time (s) or the times themselves; default 10 s (the paper's episode), on
+            a grid of ``dt`` (continuous) or of ``control_period`` (sampled; given times
+            must then be whole numbers of periods).
+        method, control_period, dt
+            As for :meth:`to_ss`.
+
+        Returns
+        -------
+        control.TimeResponseData
+            Outputs ``x1 … x4, u`` and states ``x1 … x4`` (deviations per unit step, rad
+            per rad …), input ``x1d`` (1 from ``t = 0``).
+        """
+        import control
+
+        from ..simulate import STATE_NAMES
+
+        a, b, c, d, ts = self._io_matrices(method, control_period, dt, "closed")
+        b = b[:, 0]
+        step = float(control_period) if method is not None else float(dt)
+        if T is None or np.ndim(T) == 0:
+            t_end = 10.0 if T is None else as_real("T", T)
+            if t_end <= 0:
+                raise ParameterError(f"T must be positive, got {t_end}")
+            times = np.arange(round(t_end / step) + 1, dtype=np.float64) * step
+        else:
+            times = np.asarray(T, dtype=np.float64)
+            if times.ndim != 1 or times.size == 0 or not np.all(np.isfinite(times)) or times[0] < 0 \
+                    or np.any(np.diff(times) <= 0):
+                raise ParameterError("T must be increasing, finite, non-negative times")
+        x = np.zeros((times.size, 4))
+        if method is None:
+            aug = np.zeros((5, 5))
+            aug[:4, :4] = a
+            aug[:4, 4] = b
+            z = np.zeros(5)
+            z[4] = 1.0
+            if times[0] > 0:
+                z = scipy.linalg.expm(aug * times[0]) @ z
+            x[0] = z[:4]
+            cache: dict[float, NDArray[np.float64]] = {}
+            for i in range(1, times.size):
+                h = float(times[i] - times[i - 1])
+                if h not in cache:
+                    cache[h] = scipy.linalg.expm(aug * h)
+                z = cache[h] @ z
+                x[i] = z[:4]
+        else:
+            n = np.rint(times / ts)
+            if np.any(np.abs(n * ts - times) > 1e-9 * max(ts, float(times[-1]))):
+                raise ParameterError(f"sampled step responses need times that are whole numbers of {ts} s")
+            idx = n.astype(np.int64)
+            xs = np.zeros((int(idx[-1]) + 1, 4))
+            for j in range(1, xs.shape[0]):
+                xs[j] = a @ xs[j - 1] + b
+            x = xs[idx]
+        y = x @ c.T + d[:, 0]
+        where = "continuous" if method is None else method
+        return control.TimeResponseData(
+            times, y.T, states=x.T, inputs=np.ones((1, times.size)),
+            output_labels=[*STATE_NAMES, "u"], state_labels=list(STATE_NAMES), input_labels=["x1d"],
+            issiso=False, title=f"step response of the linearized {self.controller} loop ({where})",
+            sysname=f"flexjoint {self.controller} closed loop ({where})",
+        )
 
 
 def exact_jacobians(
@@ -692,6 +873,7 @@ def linearize(
         check_spec, np.array(eq.x), eq.u, eq.set_point, p, fd_step, e_domain, de_domain
     )
     a_cl = a + np.outer(b, k)
+    k_ref_fn, bd_fn = _input_functions()
     return Linearization(
         controller=spec.name, gains=gains, adjustments=adj, equilibrium=eq,
         A=_readonly(a), B=_readonly(b), K=_readonly(k), A_cl=_readonly(a_cl),
@@ -701,7 +883,78 @@ def linearize(
             "B": float(np.max(np.abs(b - b_fd))),
             "K": float(np.max(np.abs(k - k_fd))),
         },
+        K_ref=float(k_ref_fn(single)(*gains, *p.to_array())),
+        B_d=_readonly(np.asarray(bd_fn(*p.to_array()), dtype=np.float64).reshape(4, 2)),
     )
+
+
+@lru_cache(maxsize=1)
+def _input_functions() -> tuple[Any, Any]:
+    """``(K_ref(single) -> f(gains..., *plant7), B_d(*plant7))`` from the symbolic model (cached).
+
+    ``K_ref = ∂u/∂x1d`` of the law (affine in ``x1d``, so constant); ``B_d = ∂f/∂(d1, d2)``.
+    """
+    import sympy as sp
+
+    from ._symbolic import symbolic_model
+
+    sm = symbolic_model()
+    fns = {single: sp.lambdify((*sm.law_gains(single), *sm.params), sm.law(single).diff(sm.x1d), "numpy")
+           for single in (False, True)}
+    bd = sp.lambdify(sm.params, sm.f.jacobian([sm.d1, sm.d2]), "numpy")
+    return fns.__getitem__, bd
+
+
+def step_response(
+    spec: ControllerSpec,
+    T: float | ArrayLike | None = None,
+    *,
+    plant: PlantParams | None = None,
+    set_point: float = 1.0,
+    method: str | None = None,
+    control_period: float = 0.05,
+    dt: float = 0.005,
+    e_domain: tuple[float, float] = E_DOMAIN,
+    de_domain: tuple[float, float] = DE_DOMAIN,
+) -> Any:
+    """Step response of a controller's loop, linearized at ``set_point`` (python-control style).
+
+    ``step_response(spec, T)`` is ``linearize(spec, plant, set_point).step_response(T, method)``:
+    the response of the deviations ``δx1 … δx4, δu`` to a unit step of the reference
+    about the set point, as a :class:`control.TimeResponseData` — the same as
+    ``control.step_response(linearize(...).to_ss(method), T)`` for the input ``x1d``.
+    For the simulator's own sampled loop use ``method="euler"``; for the full nonlinear
+    response simulate it (:func:`flexjoint.simulate`).
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+    T : float or array_like, optional
+        Final time (s) or times; default 10 s.
+    plant : PlantParams, optional
+    set_point : float
+        ``x1d`` of the equilibrium, rad.
+    method : {None, "zoh", "euler", "rk4"}
+        Continuous (default) or a sampled-data map (see :meth:`Linearization.to_ss`).
+    control_period, dt : float
+        s.
+    e_domain, de_domain : (float, float)
+        FLR input domains.
+
+    Returns
+    -------
+    control.TimeResponseData
+
+    Examples
+    --------
+    >>> from flexjoint import paper_preset
+    >>> from flexjoint.analysis import step_response
+    >>> r = step_response(paper_preset("pd-pd"), 5.0, method="euler")
+    >>> r.time[:3], round(float(r.outputs[0, -1]), 6)
+    (array([0.  , 0.05, 0.1 ]), 1.0)
+    """
+    lin = linearize(spec, plant, set_point, e_domain=e_domain, de_domain=de_domain)
+    return lin.step_response(T, method, control_period, dt)
 
 
 # --------------------------------------------------------------------------- sampled data
