@@ -109,3 +109,60 @@ def test_a_dead_worker_is_a_study_error_not_an_interruption():
              "kwargs": {"tuner": "random", "budget": 2}} for i, name in enumerate(("stage1", "single-pd"))]
     with pytest.raises(StudyError, match=r"died unexpectedly.*rerun to resume"):
         _run_dag(jobs, lambda job, res, refusal: [], True, 2)
+
+
+# ---- worker processes are spawned: a script without a __main__ guard is refused up front -----
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import textwrap  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def _run_script(path: Path, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": SRC}
+    return subprocess.run([sys.executable, *args] if args else [sys.executable, str(path)], cwd=cwd,
+                          capture_output=True, text=True, env=env, timeout=300)
+
+
+def test_an_unguarded_script_is_refused_before_any_worker_starts(tmp_path):
+    script = tmp_path / "tune_all.py"
+    script.write_text(textwrap.dedent(f"""
+        from flexjoint.tuning import tune_paper_protocol
+
+        res = tune_paper_protocol(tuner="random", budget=2, study_dir={str(tmp_path / "studies")!r})
+        print("finished")
+    """), encoding="utf-8")
+    proc = _run_script(script)
+    assert proc.returncode == 1 and "finished" not in proc.stdout
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("flexjoint.errors.ConfigError: ") and "tune_all.py" in last
+    assert "without an `if __name__ == \"__main__\":` guard" in last and "spawn" in last
+    assert "died unexpectedly" not in proc.stderr
+    assert not (tmp_path / "studies").exists()  # refused before anything was made
+
+
+def test_guard_detection(tmp_path):
+    probe = "from flexjoint.tuning.pipelines import _unguarded_main_call as probe"
+    cases = {
+        "top.py": f"{probe}\nprint(probe())\n",
+        "guarded.py": f"{probe}\nif __name__ == '__main__':\n    print(probe())\n",
+        "reversed.py": f"{probe}\nif '__main__' == __name__:\n    print(probe())\n",
+        "in_function.py": f"{probe}\ndef main():\n    print(probe())\nif __name__ == '__main__':\n    main()\n",
+        "function_unguarded.py": f"{probe}\ndef main():\n    print(probe())\nmain()\n",
+        "else_branch.py": f"{probe}\nif __name__ == '__main__':\n    pass\nelse:\n    pass\nprint(probe())\n",
+    }
+    for name, text in cases.items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+        out = _run_script(tmp_path / name).stdout.strip()
+        guarded = name in ("guarded.py", "reversed.py", "in_function.py")
+        assert out == ("None" if guarded else str(tmp_path / name)), (name, out)
+    # python -c and python -m package: spawn does not import those again
+    assert _run_script(tmp_path, "-c", f"{probe}; print(probe())").stdout.strip() == "None"
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("", encoding="utf-8")
+    (pkg / "__main__.py").write_text(f"{probe}\nprint(probe())\n", encoding="utf-8")
+    assert _run_script(tmp_path, "-m", "pkg", cwd=tmp_path).stdout.strip() == "None"

@@ -94,3 +94,13 @@ def test_space_file(tmp_path):
         SearchSpace.from_toml(f, "pd-pd")
     with pytest.raises(ConfigError, match="not found"):
         SearchSpace.from_toml(tmp_path / "nope.toml", "pd-pd")
+
+
+def test_a_parameter_in_both_bounds_and_fixed_is_refused(tmp_path):
+    f = tmp_path / "space.toml"
+    f.write_text("[bounds]\nkp1 = [10, 20]\nkd1 = [1, 2]\n[fixed]\nkp1 = 15\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"'kp1' is in both \[bounds\] and \[fixed\]"):
+        SearchSpace.from_toml(f, "pd-pd")
+    f.write_text("[bounds]\nkp1 = [10, 20]\n[fixed]\nkd1 = 1.5\n", encoding="utf-8")
+    space = SearchSpace.from_toml(f, "pd-pd")  # each name in one table: fine
+    assert space.bounds["kp1"] == (10.0, 20.0) and space.fixed == {"kd1": 1.5}

@@ -384,3 +384,135 @@ def test_a_new_study_file_appears_complete(tmp_path, monkeypatch):
     monkeypatch.undo()
     with Study(other / "s.db", SPACE, tuner="random", budget=2) as st:
         assert st.run(progress=False).episodes == 2
+
+
+# ---- refused runs, 0-episode studies, other flexjoint versions, read-only folders -----------
+import errno  # noqa: E402
+import os  # noqa: E402
+import warnings  # noqa: E402
+
+from flexjoint.tuning import StudyVersionWarning  # noqa: E402
+from flexjoint.tuning.safe import NoCertifiedGainsError  # noqa: E402
+
+
+def _study_files(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.iterdir())
+
+
+def test_a_refused_tune_leaves_no_study_behind_and_the_suggested_fix_works(tmp_path, capsys):
+    """safe-bo finds no certified single-PD gain: exit 2, no study file; --tuner random then runs."""
+    study = tmp_path / "sp.db"
+    argv = ["--controller", "single-pd", "--study", str(study), "--budget", "5", "--no-progress"]
+    assert tune_main(argv) == 2
+    err = capsys.readouterr().err
+    assert "no gain set" in err and len(err.strip().splitlines()) == 1
+    assert _study_files(tmp_path) == []
+    assert tune_main([*argv, "--tuner", "random"]) == 0
+    assert load_study(study).episodes == 5
+
+
+def test_a_refused_run_keeps_a_study_it_did_not_create(tmp_path):
+    path = tmp_path / "sp.db"
+    with Study(path, default_space("single-pd"), tuner="random", budget=2):
+        pass  # an existing (empty) study made earlier
+    before = path.read_bytes()
+    with pytest.raises(NoCertifiedGainsError), Study(path, default_space("single-pd"), budget=2) as st:
+        st.run(progress=False)
+    assert path.read_bytes() == before  # not deleted, and not changed: no episode was committed
+
+
+def test_a_study_without_episodes_is_adopted_by_other_settings(tmp_path):
+    path = tmp_path / "s.db"
+    with Study(path, SPACE, tuner="random", seed=1, budget=3):
+        pass  # killed or closed before any episode
+    res = run_study(default_space("single-pd"), path, tuner="de", seed=2, budget=3)
+    assert (res.controller, res.tuner, res.seed, res.episodes) == ("single-pd", "de", 2, 3)
+    assert load_study(path).tuner == "de"
+    with pytest.raises(StudyError, match="another tuner"):  # with episodes it is a study like any other
+        Study(path, default_space("single-pd"), tuner="random", seed=2, budget=3)
+
+
+def _set_definition(path: Path, **values: object) -> None:
+    conn = sqlite3.connect(path)
+    try:
+        for key, value in values.items():
+            conn.execute(f"UPDATE study SET {key} = ? WHERE id = 1", (value,))
+        conn.commit()
+    finally:
+        conn.close()
+
+
+def test_a_study_from_another_version_resumes_with_a_warning(tmp_path, capsys):
+    path = tmp_path / "s.db"
+    run_study(SPACE, path, tuner="random", budget=3)
+    _set_definition(path, flexjoint_version="0.0.1")
+    with pytest.warns(StudyVersionWarning, match="written by flexjoint 0.0.1") as record:
+        st = Study(path, SPACE, tuner="random", budget=5)
+    assert record[0].filename == __file__  # points at the caller
+    with st:
+        assert "0.0.1" in (st.version_note or "")
+        assert st.run(progress=False).episodes == 5
+    argv = ["--controller", "pd-pd", "--tuner", "random", "--study", str(path), "--budget", "6", "--no-progress"]
+    assert tune_main(argv) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("flexjoint: warning: study") and "0.0.1" in err[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with Study(tmp_path / "fresh.db", SPACE, tuner="random", budget=1) as fresh:
+            assert fresh.version_note is None
+
+
+def test_another_study_schema_is_refused_with_the_fix(tmp_path, capsys):
+    path = tmp_path / "s.db"
+    run_study(SPACE, path, tuner="random", budget=2)
+    _set_definition(path, flexjoint_version="9.1.0", schema_version=2)
+    before = path.read_bytes()
+    with pytest.raises(StudyError) as info:
+        Study(path, SPACE, tuner="random", budget=2)
+    msg = str(info.value)
+    assert "schema 2" in msg and "pip install 'flexjoint==9.1.0'" in msg and "another --study path" in msg
+    assert tune_main(["--controller", "pd-pd", "--tuner", "random", "--study", str(path), "--budget", "2",
+                      "--no-progress"]) == 2
+    assert "flexjoint==9.1.0" in capsys.readouterr().err
+    assert path.read_bytes() == before
+
+
+@pytest.mark.parametrize(("code", "needle"), [
+    (errno.EROFS, "read-only file system"),
+    (errno.EACCES, "no permission to create files"),
+])
+def test_lock_errors_say_what_is_really_wrong(tmp_path, monkeypatch, code, needle):
+    """A read-only or unwritable folder: the message names that, not "remove it"."""
+    real_open = os.open
+
+    def refusing_open(path, flags, *args, **kwargs):
+        if str(path).endswith(".lock"):
+            raise OSError(code, os.strerror(code), str(path))
+        return real_open(path, flags, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", refusing_open)
+    with pytest.raises(StudyError) as info:
+        Study(tmp_path / "s.db", SPACE, tuner="random", budget=2)
+    msg = str(info.value)
+    assert needle in msg and "writable directory" in msg and "remove it" not in msg
+    assert _study_files(tmp_path) == []
+
+
+def test_lock_error_in_a_really_read_only_folder(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o555)
+    try:
+        probe = ro / "probe"
+        try:
+            probe.write_text("x")
+        except PermissionError:
+            pass
+        else:
+            probe.unlink()
+            pytest.skip("root writes into read-only folders")
+        with pytest.raises(StudyError, match="no permission to create files") as info:
+            Study(ro / "s.db", SPACE, tuner="random", budget=2)
+        assert "remove it" not in str(info.value)
+    finally:
+        os.chmod(ro, 0o755)

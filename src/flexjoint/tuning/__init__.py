@@ -30,7 +30,7 @@ from .objective import (
 from .pipelines import PROTOCOL_STUDIES, ProtocolResult, tune_paper_protocol, tune_protocols
 from .safe import NoCertifiedGainsError, SafeBOTuner
 from .space import DEFAULT_BOUNDS, STAGE1_GAINS, SearchSpace, controller_parameters, default_space, flr_space
-from .study import SCHEMA_VERSION, Study, StudyResult, export_csv, load_study, run_study
+from .study import SCHEMA_VERSION, Study, StudyResult, StudyVersionWarning, export_csv, load_study, run_study
 from .tuners import (
     DEFAULT_TUNER,
     TUNERS,
@@ -66,6 +66,7 @@ __all__ = [
     "SearchSpace",
     "Study",
     "StudyResult",
+    "StudyVersionWarning",
     "Tuner",
     "available_tuners",
     "controller_parameters",

@@ -18,15 +18,19 @@ in one pool of workers (``reproduce`` does, for ``paper`` and ``safe-bo``). With
 ``study_dir`` every study is a
 resumable SQLite file there (``stage1_pd-pd.sqlite``, …); rerunning resumes them.
 
-Worker processes are started with the ``spawn`` method: a script calling
-:func:`tune_paper_protocol` with ``parallel=True`` needs the usual
-``if __name__ == "__main__":`` guard.
+Worker processes are started with the ``spawn`` method, which imports the main script
+again in every worker: a script calling :func:`tune_paper_protocol` (or
+:func:`tune_protocols`) with ``parallel=True`` needs the usual
+``if __name__ == "__main__":`` guard. A call without it is detected before any worker
+starts and refused with a :class:`~flexjoint.errors.ConfigError` that says so.
 """
 
 from __future__ import annotations
 
+import ast
 import math
 import multiprocessing
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -158,6 +162,87 @@ def _run_job(job: Mapping[str, Any]) -> StudyResult:
 
 #: Order in which ready studies of one protocol start (stage 1 first: three studies wait on it).
 _PRIORITY = {"stage1": 0, "stage2": 1, "fuzzy-pd": 2, "pd-fuzzy": 3, "single-pd": 4}
+
+
+def _is_main_guard(node: ast.stmt) -> bool:
+    """Whether ``node`` is ``if __name__ == "__main__":`` (either operand order)."""
+    if not isinstance(node, ast.If) or not isinstance(node.test, ast.Compare):
+        return False
+    test = node.test
+    if len(test.ops) != 1 or not isinstance(test.ops[0], ast.Eq):
+        return False
+    sides = [test.left, test.comparators[0]]
+    names = [s for s in sides if isinstance(s, ast.Name) and s.id == "__name__"]
+    consts = [s for s in sides if isinstance(s, ast.Constant) and s.value == "__main__"]
+    return len(names) == 1 and len(consts) == 1
+
+
+def _unguarded_main_call() -> str | None:
+    """The main script's path if this call runs at its top level outside a ``__main__`` guard.
+
+    The ``spawn`` start method imports the main script again in every worker process;
+    code at its top level that is not under ``if __name__ == "__main__":`` then runs
+    again in each worker. The caller's line in the ``__main__`` module is located on the
+    call stack and looked up in the script's syntax tree. Returns ``None`` when the call
+    is guarded, comes from an interactive session, ``python -c``, a notebook or a module
+    run with ``-m`` whose source cannot be read (spawn does not re-run those), or is not
+    made from the main module's top level at all.
+    """
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if not path:
+        return None
+    spec = getattr(main, "__spec__", None)
+    if spec is not None and (spec.name == "__main__" or spec.name.endswith(".__main__")):
+        return None  # ``python -m package``: spawn does not import a package's __main__ again
+    frame = sys._getframe(1)
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == "__main__":
+            break
+        frame = frame.f_back  # type: ignore[assignment]
+    if frame is None:
+        return None
+    line = frame.f_lineno
+    try:
+        with open(frame.f_code.co_filename, "rb") as fh:
+            tree = ast.parse(fh.read())
+    except (OSError, SyntaxError, ValueError):
+        return None
+    for node in tree.body:
+        end = getattr(node, "end_lineno", None) or node.lineno
+        if node.lineno <= line <= end:
+            guarded = _is_main_guard(node) and any(
+                b.lineno <= line <= (getattr(b, "end_lineno", None) or b.lineno) for b in node.body)  # type: ignore[attr-defined]
+            return None if guarded else str(path)
+    return None
+
+
+def _in_spawned_import() -> bool:
+    """Whether this runs while a spawned worker imports the main script (``__mp_main__``)."""
+    frame = sys._getframe(1)
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == "__mp_main__":
+            return True
+        frame = frame.f_back  # type: ignore[assignment]
+    return False
+
+
+def _check_spawn_safe() -> None:
+    """Refuse a parallel protocol whose worker processes would re-run the calling script."""
+    fix = ('put the call under `if __name__ == "__main__":` (see docs/tuning.md), or pass parallel=False')
+    if _in_spawned_import():
+        raise ConfigError(
+            "tune_paper_protocol/tune_protocols was called while a worker process imported the main "
+            f"script: the script calls it at its top level without a __main__ guard; {fix}"
+        )
+    script = _unguarded_main_call()
+    if script is not None:
+        raise ConfigError(
+            f"tune_paper_protocol/tune_protocols with parallel=True is called at the top level of "
+            f"{script!r} without an `if __name__ == \"__main__\":` guard: its worker processes are "
+            "started with the 'spawn' method, which imports the script again in each of them and would "
+            f"run the call again there; {fix}"
+        )
 
 
 def default_workers() -> int:
@@ -329,6 +414,8 @@ def tune_protocols(
         are finished first, so their studies are saved).
     """
     t0 = time.perf_counter()
+    if parallel:
+        _check_spawn_safe()  # before any study directory is made
     names = list(tuners)
     if not names or len(set(names)) != len(names) or not all(isinstance(t, str) for t in names):
         raise ConfigError(f"tuners must be distinct tuner names, got {tuners!r}")

@@ -292,7 +292,8 @@ class SearchSpace:
         """Read a space file: ``[bounds] name = [lo, hi]`` and optional ``[fixed] name = v``.
 
         Parameters not named in the file keep their :func:`default_space` box; a name
-        in ``[fixed]`` is removed from the free parameters.
+        in ``[fixed]`` is removed from the free parameters. A name in both tables is a
+        :class:`~flexjoint.errors.ConfigError`.
         """
         p = Path(path)
         try:
@@ -309,6 +310,13 @@ class SearchSpace:
         fixed = data.get("fixed", {})
         if not isinstance(bounds, Mapping) or not isinstance(fixed, Mapping):
             raise ConfigError(f"search-space file {str(p)!r}: [bounds] and [fixed] must be tables")
+        both = [n for n in bounds if n in fixed]
+        if both:
+            raise ConfigError(
+                f"search-space file {str(p)!r}: {', '.join(map(repr, both))} "
+                f"{'is' if len(both) == 1 else 'are'} in both [bounds] and [fixed]; a parameter is either "
+                "free (give its [bounds]) or fixed (give its [fixed] value), so remove it from one table"
+            )
         space = base.with_bounds(bounds) if bounds else base
         return space.fix(fixed) if fixed else space
 

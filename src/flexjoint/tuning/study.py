@@ -55,6 +55,7 @@ import sqlite3
 import stat
 import sys
 import time
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,6 +88,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "Study",
     "StudyResult",
+    "StudyVersionWarning",
     "export_csv",
     "load_study",
     "run_study",
@@ -96,6 +98,10 @@ __all__ = [
 SCHEMA_VERSION = 1
 #: How error messages tell the user to pick another study file (``flexjoint tune``'s option).
 DEFAULT_ELSEWHERE = "another --study path"
+
+
+class StudyVersionWarning(UserWarning):
+    """A study written by another flexjoint version (same schema) is being resumed."""
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS study (
@@ -177,6 +183,24 @@ class _Lock:
             f"cannot create lock file {self.shown_lock!r}: {problem}; remove it or choose {self.elsewhere}"
         )
 
+    def _cannot_write(self, exc: OSError) -> StudyError:
+        """The lock could not be created for a reason that removing nothing would fix."""
+        where = repr(str(Path(self.shown_lock).parent))
+        need = "a study writes its episodes and a lock file next to it, so it needs a writable directory"
+        if exc.errno == errno.EROFS:
+            problem = f"the directory {where} is on a read-only file system; {need}"
+        elif exc.errno in (errno.EACCES, errno.EPERM):
+            problem = f"no permission to create files in the directory {where}; {need}"
+        elif exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", -1)):
+            problem = f"the disk holding {where} is full; free some space"
+        else:
+            return self._refuse(str(exc.strerror or exc))
+        return StudyError(
+            f"cannot create lock file {self.shown_lock!r}: {problem}; copy the study to a writable "
+            f"directory or choose {self.elsewhere} (reading a study needs no lock: "
+            "flexjoint.tuning.load_study)"
+        )
+
     def _open(self, flags: int) -> int:
         if self.path.is_symlink():
             raise self._refuse("it is a symbolic link (flexjoint does not follow it)")
@@ -187,7 +211,7 @@ class _Lock:
                 raise
             if exc.errno == errno.ELOOP:  # became a link after the check above
                 raise self._refuse("it is a symbolic link (flexjoint does not follow it)") from None
-            raise self._refuse(str(exc.strerror or exc)) from None
+            raise self._cannot_write(exc) from None
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode) or st.st_nlink > 1:
             os.close(fd)
@@ -563,7 +587,10 @@ def _read_definition(
     d = dict(zip(keys, row, strict=True))
     if d["schema_version"] != SCHEMA_VERSION:
         raise StudyError(
-            f"{where} uses study schema {d['schema_version']}, this flexjoint reads {SCHEMA_VERSION}"
+            f"{where} uses study schema {d['schema_version']} (written by flexjoint {d['flexjoint_version']}), "
+            f"but this flexjoint {_version()} reads schema {SCHEMA_VERSION}; open it with flexjoint "
+            f"{d['flexjoint_version']} (pip install 'flexjoint=={d['flexjoint_version']}'), or start a new "
+            f"study with {elsewhere}"
         )
     try:
         d["space"] = json.loads(d["space"])
@@ -642,7 +669,7 @@ def _build_result(
         sim = SimConfig(**sim_kw)
         stable = _stability(
             space, space.gains_array(list(params)), sim, PlantParams(**cfg["plant"]),
-            Reference(**cfg["reference"]),
+            Reference.from_mapping(cfg["reference"]),
         )
     return StudyResult(
         controller=str(d["controller"]), tuner=str(d["tuner"]), seed=int(d["seed"]),
@@ -793,11 +820,20 @@ class Study:
         self._conn: sqlite3.Connection | None = None
         self._trials = _Trials()
         self._definition: dict[str, Any] = {}
+        self._created: Path | None = None  # the study file, when this object created it
+        self._pending_adopt: dict[str, Any] | None = None  # new definition of a 0-episode study
+        #: Set when the study was written by another flexjoint version (also warned).
+        self.version_note: str | None = None
         self._open()
 
     # ------------------------------------------------------------- opening
     def _config_dict(self) -> dict[str, Any]:
-        return {**self.objective.to_dict(), "repeats": self.repeats, "noise": self.noise}
+        cfg = {**self.objective.to_dict(), "repeats": self.repeats, "noise": self.noise}
+        ref = dict(cfg["reference"])
+        if not math.isfinite(ref["switch_time"]):  # strict JSON: a step that never switches is null
+            ref["switch_time"] = None
+        cfg["reference"] = ref
+        return cfg
 
     def _real_path(self, path: Path) -> Path:
         """The study file with symbolic links resolved, after checking what is there.
@@ -857,10 +893,21 @@ class Study:
                 if stored is None:  # pragma: no cover - just written
                     raise StudyError(f"cannot create study in {self._where}")
             else:
-                self._compare(stored, mine)
+                try:
+                    self._compare(stored, mine)
+                except StudyError:
+                    if _has_trials(self._conn):
+                        raise
+                    # No episode has run under the stored definition: nothing to resume
+                    # and nothing to lose, so the study is taken over with these settings.
+                    # The file changes only with the first episode committed (_step).
+                    self._pending_adopt = dict(mine)
+                    stored = {**stored, **mine, "budget": self.budget, "flexjoint_version": _version(),
+                              "schema_version": SCHEMA_VERSION, "created": _now()}
                 # A different budget is written only once run() is about to spend
                 # episodes under it (see _store_budget): opening, reading or a refused
                 # resume leave the file as it was.
+                self._note_version(stored)
             self._definition = stored
             self._trials = _read_trials(self._conn, self._where)
         except BaseException:
@@ -890,11 +937,13 @@ class Study:
                 conn.close()
             try:
                 os.link(tmp, real)  # never replaces a file that appeared meanwhile
+                self._created = real
             except FileExistsError:
                 pass  # created by someone else since the check: opened and checked as usual
             except OSError:  # no hard links on this file system
                 if not os.path.lexists(real):
                     os.rename(tmp, real)
+                    self._created = real
         except OSError as exc:
             raise StudyError(
                 f"cannot create study {self._where}: {exc.strerror or exc}; choose {self.elsewhere}"
@@ -902,6 +951,55 @@ class Study:
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+    def _adopt(self, conn: sqlite3.Connection) -> None:
+        """Write the pending new definition of a study that holds no episode.
+
+        Runs inside the transaction of the first committed episode, so a run refused
+        before it leaves the file as it was.
+        """
+        mine = self._pending_adopt
+        if mine is None:
+            return
+        if conn.execute("SELECT 1 FROM trials LIMIT 1").fetchone() is not None:  # pragma: no cover - locked
+            raise StudyError(f"{self._where} gained episodes while it was open")
+        d = self._definition
+        conn.execute(
+            "UPDATE study SET controller = ?, space = ?, tuner = ?, tuner_options = ?, seed = ?, "
+            "budget = ?, config = ?, flexjoint_version = ?, schema_version = ?, created = ? WHERE id = 1",
+            (mine["controller"], _dumps(mine["space"]), mine["tuner"], _dumps(mine["tuner_options"]),
+             mine["seed"], self.budget, _dumps(mine["config"]), d["flexjoint_version"], SCHEMA_VERSION,
+             d["created"]),
+        )
+
+    def _note_version(self, stored: Mapping[str, Any]) -> None:
+        """Say so (:class:`StudyVersionWarning`) when another flexjoint version wrote the study."""
+        theirs = str(stored.get("flexjoint_version"))
+        if theirs == _version():
+            return
+        self.version_note = (
+            f"study {self._where} was written by flexjoint {theirs}, this is flexjoint {_version()}; "
+            f"the study schema ({SCHEMA_VERSION}) is the same, so it is resumed, but its stored episodes "
+            f"were run by flexjoint {theirs}: start a new study with {self.elsewhere} to have every "
+            f"episode from this version"
+        )
+        warnings.warn(self.version_note, StudyVersionWarning, stacklevel=4)
+
+    def _discard(self) -> None:
+        """Remove the study file this object created, when no episode was run (then close)."""
+        created = self._created
+        if created is None or self.n_done:
+            self.close()
+            return
+        if self._conn is not None:
+            with contextlib.suppress(sqlite3.DatabaseError):
+                self._conn.close()
+            self._conn = None
+        for sfx in ("", "-wal", "-shm", "-journal"):
+            with contextlib.suppress(OSError):
+                os.unlink(f"{created}{sfx}")
+        self._created = None
+        self.close()
 
     def _create(self, mine: Mapping[str, Any], conn: sqlite3.Connection | None = None) -> None:
         conn = self._conn if conn is None else conn
@@ -1023,7 +1121,23 @@ class Study:
         StudyResult
             With ``interrupted=True`` if Ctrl-C stopped the run; everything finished is
             committed and rerunning resumes.
+
+        Raises
+        ------
+        StudyError
+            If the tuner refuses to run (e.g. ``safe-bo`` finds no certified gain). A study
+            file this object created is then removed, since no episode was run, so the
+            same path can be used at once with other settings.
         """
+        try:
+            return self._run(progress=progress, desc=desc, position=position, batch=batch)
+        except Exception:
+            if self._created is not None and self.n_done == 0:
+                self._discard()
+            raise
+
+    def _run(self, *, progress: bool, desc: str | None, position: int | None, batch: int) -> StudyResult:
+
         if self._conn is None:
             raise StudyError("study is closed")
         if self.n_done >= self.budget:
@@ -1091,6 +1205,7 @@ class Study:
         sim_each = (t2 - t1) / k
         conn.execute("BEGIN IMMEDIATE")
         try:
+            self._adopt(conn)
             for j, (p, out) in enumerate(zip(asked, outs, strict=True)):
                 tun = ask_each + tell_times[j]
                 wall = tun + sim_each
@@ -1107,6 +1222,7 @@ class Study:
                 del lst[start:]
             raise
         self._trials.last_state = states[-1]
+        self._pending_adopt = None
         if bar is not None:
             bar.update(k)
             bar.set_postfix_str(f"best J {best:.5g} rad" if math.isfinite(best) else "best J -")
