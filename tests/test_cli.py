@@ -163,3 +163,112 @@ def test_ctrl_c_in_simulate_has_no_resume_hint(monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setattr(cli, "_run_simulate", interrupted)  # bound when main() builds the parser
     assert main(["simulate", "--controller", "pd-pd"]) == 130
     assert capsys.readouterr().err.strip() == "flexjoint: interrupted"
+
+
+# ---- --help: every default shown; reference parameters -----------------------------------
+import argparse  # noqa: E402
+import math  # noqa: E402
+
+from flexjoint import Disturbance, Reference, SimConfig  # noqa: E402
+from flexjoint.cli import build_parser  # noqa: E402
+
+
+def _subparser(name: str) -> argparse.ArgumentParser:
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[name]
+
+
+@pytest.mark.parametrize("command", ["simulate", "analyze", "tune", "reproduce"])
+def test_help_shows_every_default(command: str) -> None:
+    parser = _subparser(command)
+    formatter = parser._get_formatter()
+    for action in parser._actions:
+        if isinstance(action, (argparse._HelpAction, argparse._StoreTrueAction)) or action.required:
+            continue
+        text = formatter._expand_help(action) if action.help else ""
+        assert text, f"{command} {action.option_strings} has no help text"
+        assert "(default: " in text, f"{command} {action.option_strings}: {text!r}"
+    if command == "reproduce":
+        tuning = next(a for a in parser._actions if "--tuning-disturbance" in a.option_strings)
+        assert tuning.help and "uniform" in tuning.help
+
+
+def test_help_names_the_controller_defaults_and_the_figure_formats(capsys: pytest.CaptureFixture[str]) -> None:
+    for command, default in (("simulate", "fuzzy-fuzzy"), ("analyze", "pd-pd")):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert f"controller (default: {default})" in text
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "trajectory.png and trajectory.svg" in text
+    for option in ("--ref-amplitude", "--ref-frequency", "--ref-phase", "--ref-switch-time", "--ref-period"):
+        assert option in text
+
+
+@pytest.mark.parametrize(("argv", "reference"), [
+    (["--reference", "sine", "--ref-amplitude", "0.5", "--ref-frequency", "2", "--ref-phase", "0.3"],
+     Reference("sine", 0.5, omega=2.0, phase=0.3)),
+    (["--reference", "square", "--ref-amplitude", "0.8", "--ref-period", "3"], Reference("square", 0.8, period=3.0)),
+    (["--ref-amplitude", "-0.5", "--ref-switch-time", "4"], Reference("step", -0.5, switch_time=4.0)),
+    (["--ref-switch-time", "inf"], Reference("step", switch_time=math.inf)),
+])
+def test_reference_options_give_that_reference(argv: list[str], reference: Reference,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    data = run_json(capsys, ["simulate", "--controller", "pd-pd", *argv, "--json"])
+    assert data["cost"] == simulate(paper_preset("pd-pd"), reference=reference).cost
+
+
+def test_long_episode_keeps_the_step_on(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--duration 60``: the default step's switch time follows the duration (no hidden 10 s pulse)."""
+    run_json(capsys, ["simulate", "--controller", "pd-pd", "--duration", "60", "--output", str(tmp_path / "o"),
+                      "--json"])
+    with (tmp_path / "o" / "trajectory.csv").open(encoding="utf-8") as fh:
+        rows = list(__import__("csv").DictReader(fh))
+    assert len(rows) == 1200 and {float(r["x1d"]) for r in rows} == {1.0}
+    run = json.loads((tmp_path / "o" / "run.json").read_text(encoding="utf-8"))
+    assert run["reference"]["switch_time"] == 60.0
+    long = simulate(paper_preset("pd-pd"), reference=Reference("step", switch_time=math.inf),
+                    config=SimConfig(duration=60.0))
+    assert run["metrics"]["cost"] == long.cost
+    # an explicit pulse is still available
+    pulse = run_json(capsys, ["simulate", "--controller", "pd-pd", "--duration", "60", "--ref-switch-time", "10",
+                              "--json"])
+    assert pulse["cost"] > 1.5 * long.cost  # the return to 0 at 10 s is a second transient
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--ref-frequency", "2"], "--ref-frequency applies to --reference sine, not step"),
+    (["--reference", "sine", "--ref-period", "2"], "--ref-period applies to --reference square"),
+    (["--reference", "square", "--ref-switch-time", "2"], "--ref-switch-time applies to --reference step"),
+    (["--ref-switch-time", "nan"], "--ref-switch-time"),
+    (["--ref-switch-time=-inf"], "switch_time must be finite"),
+    (["--ref-amplitude", "inf"], "amplitude must be finite"),
+    (["--reference", "square", "--ref-period", "0"], "period must be positive"),
+    (["--amplitude", "3"], "--amplitude sets the disturbance amplitude, but --disturbance is none"),
+])
+def test_inapplicable_or_bad_reference_and_disturbance_options(argv: list[str], needle: str,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err
+
+
+def test_tune_takes_reference_options_and_refuses_a_lone_amplitude(tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["tune", "--controller", "pd-pd", "--tuner", "random", "--budget", "2", "--no-progress", "--json"]
+    assert main([*argv, "--study", str(tmp_path / "a.db"), "--amplitude", "4"]) == 2
+    assert "--disturbance is none" in capsys.readouterr().err
+    assert not (tmp_path / "a.db").exists()
+    data = run_json(capsys, [*argv, "--study", str(tmp_path / "b.db"), "--reference", "sine",
+                             "--ref-amplitude", "0.5", "--ref-frequency", "2"])
+    assert data["config"]["reference"] == Reference("sine", 0.5, omega=2.0).to_dict()
+    data = run_json(capsys, [*argv, "--study", str(tmp_path / "c.db"), "--ref-switch-time", "inf",
+                             "--disturbance", "uniform", "--amplitude", "4"])
+    assert data["config"]["reference"]["switch_time"] is None
+    assert data["config"]["disturbance"] == Disturbance("uniform", 4.0).to_dict()
+    # the stored study resumes with the same options (inf round-trips through the file)
+    again = run_json(capsys, [*argv, "--study", str(tmp_path / "c.db"), "--ref-switch-time", "inf",
+                              "--disturbance", "uniform", "--amplitude", "4"])
+    assert again["best_cost"] == data["best_cost"] and again["episodes"] == 2

@@ -23,7 +23,8 @@ from .errors import ConfigError, FlexjointError
 
 __all__ = ["main", "prepare_output_dir", "strict_json"]
 
-#: Files ``flexjoint simulate --output DIR`` writes.
+#: Files ``flexjoint simulate --output DIR`` writes (as one set: ``manifest.json``, written
+#: last, lists them; see :mod:`flexjoint._output`).
 SIMULATE_FILES = ("trajectory.csv", "states.csv", "run.json", "gains.toml", "trajectory.png", "trajectory.svg")
 
 
@@ -93,51 +94,52 @@ def prepare_output_dir(path: str | Path, files: Sequence[str] = ()) -> Path:
 
 
 def _add_simulate(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter, add_disturbance_arguments, add_reference_arguments
     from .controllers import CONTROLLERS
-    from .disturbances import DISTURBANCES
     from .kernel import INTEGRATORS
-    from .references import REFERENCES
 
-    p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.")
-    p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS)
-    p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
+    p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.",
+                       formatter_class=DefaultsHelpFormatter)
+    p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS, help="controller")
+    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|FILE.toml",
+                   help="gains: 'paper' (the paper's tuned values) or a TOML gains file")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
-    p.add_argument("--reference", default="step", choices=REFERENCES)
-    p.add_argument("--disturbance", default="none", choices=DISTURBANCES)
-    p.add_argument("--amplitude", type=float, default=None,
-                   help="disturbance amplitude, rad/s² (default 10)")
-    p.add_argument("--redraw", default="euler", choices=("euler", "control"),
-                   help="uniform disturbance: redraw every Euler step or every control step")
+    add_reference_arguments(p, switch_follows_duration=True)
+    add_disturbance_arguments(p)
     p.add_argument("--seed", type=int, default=0, help="disturbance seed, 0 … 2**63-1")
-    p.add_argument("--integrator", default="euler", choices=INTEGRATORS)
-    p.add_argument("--dt", type=float, default=0.005, help="Euler step, s")
+    p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
+                   help="euler (the paper's forward Euler), rk4, or exact (exact zero-order hold)")
+    p.add_argument("--dt", type=float, default=0.005, help="Euler (integration) step, s")
     p.add_argument("--control-period", type=float, default=0.05, help="control period Tc, s")
     p.add_argument("--duration", type=float, default=10.0, help="episode length, s")
     p.add_argument("--x0", type=float, nargs=4, default=None, metavar=("X1", "X2", "X3", "X4"),
-                   help="initial state (rad, rad/s, rad, rad/s)")
-    p.add_argument("--output", type=path_arg, default=None, help="directory for CSV, figure and configuration")
+                   help="initial state (rad, rad/s, rad, rad/s) (default: 0 0 0 0)")
+    p.add_argument("--output", type=path_arg, default=None, metavar="DIR",
+                   help="write trajectory.csv, states.csv, run.json, gains.toml and the figure as "
+                        "trajectory.png and trajectory.svg into DIR, then manifest.json (written last: "
+                        "the set is complete when it is there) (default: write no files)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_simulate)
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
+    from ._cliargs import disturbance_from_args, reference_from_args
+    from ._output import MANIFEST, OutputSet
     from .controllers import load_gains
-    from .disturbances import Disturbance
     from .plant import load_plant
     from .simulate import SimConfig, simulate
 
     spec = load_gains(args.gains, args.controller)
     plant = load_plant(args.plant)
-    kwargs: dict[str, Any] = {"kind": args.disturbance, "redraw": args.redraw}
-    if args.amplitude is not None:
-        kwargs["amplitude"] = args.amplitude
-    dist = Disturbance(**kwargs)
+    dist = disturbance_from_args(args)
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
-    traj = simulate(spec, plant=plant, reference=args.reference, disturbance=dist, seed=args.seed,
+    ref = reference_from_args(args, duration=cfg.duration)
+    traj = simulate(spec, plant=plant, reference=ref, disturbance=dist, seed=args.seed,
                     x0=args.x0, config=cfg)
-    out = prepare_output_dir(args.output, SIMULATE_FILES) if args.output else None
+    # Prepared only now: a rejected run leaves no folder behind.
+    out = OutputSet(args.output, SIMULATE_FILES, info={"command": "simulate"}).prepare() if args.output else None
     m = traj.metrics.to_dict()
     result = {
         "cost": m["cost"],
@@ -155,36 +157,42 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "seed": args.seed,
     }
     if out is not None:
-        from .plots import plot_trajectory
+        from .plots import trajectory_figure, write_figure
 
-        traj.to_csv(out / "trajectory.csv")
-        traj.states_to_csv(out / "states.csv")
-        traj.to_json(out / "run.json")
-        (out / "gains.toml").write_text(spec.to_toml(), encoding="utf-8")
-        plot_trajectory(traj, out / "trajectory", formats=("png", "svg"))
-        result["output"] = str(out)
+        with out:  # temporary names, then renamed into place with manifest.json last
+            traj.to_csv(out.path("trajectory.csv"))
+            traj.states_to_csv(out.path("states.csv"))
+            traj.to_json(out.path("run.json"))
+            out.path("gains.toml").write_text(spec.to_toml(), encoding="utf-8")
+            fig = trajectory_figure(traj)
+            write_figure(fig, out.path("trajectory.png"), "png")
+            write_figure(fig, out.path("trajectory.svg"), "svg")
+        result["output"] = str(out.directory)
     if args.json:
         print(strict_json(result))
     else:
         print(traj.summary())
         if out is not None:
-            print(f"  wrote {out}/trajectory.csv, states.csv, run.json, gains.toml, trajectory.png")
+            print(f"  wrote {out.directory}/{', '.join(SIMULATE_FILES)}, {MANIFEST}")
     return 0
 
 
 def _add_analyze(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
     from .controllers import CONTROLLERS
 
     p = sub.add_parser("analyze", help="stability analysis",
-                       description="Transfer function, paper Jacobian, true sampled-data loop.")
-    p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS)
-    p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
+                       description="Transfer function, paper Jacobian, true sampled-data loop.",
+                       formatter_class=DefaultsHelpFormatter)
+    p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS, help="controller")
+    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|FILE.toml",
+                   help="gains: 'paper' (the paper's tuned values) or a TOML gains file")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--set-point", type=float, default=1.0, help="link-angle set point, rad")
     p.add_argument("--bounds", type=float, nargs=4, default=(0.0, 0.0, 0.0, 0.0),
                    metavar=("L11", "L12", "L21", "L22"),
-                   help="Theorem 1's disturbance Lipschitz bounds (default 0 0 0 0)")
+                   help="Theorem 1's disturbance Lipschitz bounds")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_analyze)
 
@@ -208,19 +216,23 @@ def _run_analyze(args: argparse.Namespace) -> int:
 
 
 def _add_tune(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
     from .tuning.cli import add_tune_arguments, run_tune
 
     p = sub.add_parser("tune", help="tune a controller (resumable study)",
-                       description="Tune a controller in a persistent, resumable study.")
+                       description="Tune a controller in a persistent, resumable study.",
+                       formatter_class=DefaultsHelpFormatter)
     add_tune_arguments(p)
     p.set_defaults(func=run_tune)
 
 
 def _add_reproduce(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
     from .experiments import add_reproduce_arguments, run_reproduce
 
     p = sub.add_parser("reproduce", help="reproduce every figure and table of the paper",
-                       description="Reproduce the paper's figures and tables, and better tuning.")
+                       description="Reproduce the paper's figures and tables, and better tuning.",
+                       formatter_class=DefaultsHelpFormatter)
     add_reproduce_arguments(p)
     p.set_defaults(func=run_reproduce)
 

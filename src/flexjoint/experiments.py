@@ -479,12 +479,18 @@ _TUNED_ROWS: tuple[tuple[str, Callable[[dict[str, Any]], Any]], ...] = (
 
 def add_reproduce_arguments(p: argparse.ArgumentParser) -> None:
     """Options of ``flexjoint reproduce``."""
-    p.add_argument("--output", type=path_arg, default="flexjoint-results", help="output directory")
+    p.add_argument("--output", type=path_arg, default="flexjoint-results", metavar="DIR",
+                   help="output directory: tables (CSV), figures (PNG and SVG), report.md, results.json "
+                        "and the tuning studies")
     p.add_argument("--quick", action="store_true", help="small budgets (smoke test, < 60 s)")
     p.add_argument("--seed", type=int, default=0, help="master seed, 0 … 2**63-1")
-    p.add_argument("--budget", type=int, default=None, help="episodes per tuning stage (default 150)")
-    p.add_argument("--eval-seeds", type=int, default=None, help="disturbance seeds per evaluation")
-    p.add_argument("--tuning-disturbance", default="uniform", choices=("none", "uniform"))
+    p.add_argument("--budget", type=int, default=None,
+                   help="episodes per tuning stage (default: 150, 30 with --quick)")
+    p.add_argument("--eval-seeds", type=int, default=None,
+                   help="disturbance seeds per evaluation (default: 20, 4 with --quick)")
+    p.add_argument("--tuning-disturbance", default="uniform", choices=("none", "uniform"),
+                   help="disturbance during the tuning studies: uniform (the paper's, ±10 rad/s² "
+                        "redrawn every Euler step) or none")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 

@@ -18,8 +18,8 @@ import argparse
 import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, NoReturn
 
 from .._validate import path_arg
@@ -30,9 +30,8 @@ __all__ = ["add_tune_arguments", "main", "run_tune"]
 
 def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``tune`` options to ``parser``."""
+    from .._cliargs import add_disturbance_arguments, add_reference_arguments
     from ..controllers import CONTROLLERS
-    from ..disturbances import DISTURBANCES
-    from ..references import REFERENCES
     from .objective import NOISE_MODES
     from .tuners import DEFAULT_TUNER, available_tuners
 
@@ -40,37 +39,35 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", required=True, choices=CONTROLLERS, help="controller to tune")
     p.add_argument("--study", type=path_arg, required=True, metavar="PATH",
                    help="SQLite study file; an existing study there is resumed")
-    p.add_argument("--budget", type=int, default=150, help="episodes in total (default 150)")
-    p.add_argument("--seed", type=int, default=0, help="study seed, 0 … 2**63-1 (default 0)")
+    p.add_argument("--budget", type=int, default=150, help="episodes in total")
+    p.add_argument("--seed", type=int, default=0, help="study seed, 0 … 2**63-1")
     p.add_argument("--tuner", default=DEFAULT_TUNER, metavar="NAME",
-                   help=f"one of {', '.join(available_tuners())} (default {DEFAULT_TUNER})")
+                   help=f"one of {', '.join(available_tuners())}")
     p.add_argument("--tuner-option", action="append", default=[], metavar="KEY=VALUE",
                    help="tuner option (VALUE read as JSON, else as text); repeatable")
-    p.add_argument("--disturbance", default="none", choices=DISTURBANCES,
-                   help="disturbance during tuning (the paper's: uniform)")
-    p.add_argument("--amplitude", type=float, default=None, help="disturbance amplitude, rad/s² (default 10)")
-    p.add_argument("--redraw", default="euler", choices=("euler", "control"),
-                   help="uniform disturbance: redraw every Euler step or every control step")
-    p.add_argument("--reference", default="step", choices=REFERENCES, help="reference (default step)")
+    add_disturbance_arguments(p, what=" during tuning")
+    add_reference_arguments(p, switch_follows_duration=False)
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
-                   help="episodes averaged per parameter set (default 1)")
+                   help="episodes averaged per parameter set")
     p.add_argument("--noise", default="fresh", choices=NOISE_MODES,
                    help="fresh disturbance seeds per episode, or common random numbers")
     p.add_argument("--penalty", type=float, default=None,
-                   help="cost told for a diverged episode, rad (default 50 × control steps)")
+                   help="cost told for a diverged episode, rad (default: 50 × control steps, 1e4)")
     p.add_argument("--space", type=path_arg, default=None, metavar="FILE.toml",
-                   help="search-space file: [bounds] name = [lo, hi], [fixed] name = value")
+                   help="search-space file: [bounds] name = [lo, hi], [fixed] name = value "
+                        "(default: the controller's box of docs/tuning.md)")
     p.add_argument("--fix-gains", type=path_arg, default=None, metavar="paper|FILE.toml",
-                   help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper)")
+                   help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper) (default: none fixed)")
     p.add_argument("--export", type=path_arg, default=None, metavar="CSV",
-                   help="write every episode to a CSV file (the same bytes for the same command)")
+                   help="write every episode to a CSV file (the same bytes for the same command) "
+                        "(default: no file)")
     p.add_argument("--export-timing", action="store_true",
                    help="add the measured columns wall_time_s, sim_time_s, tuner_time_s to --export "
                         "(these differ from run to run)")
     p.add_argument("--gains-out", type=path_arg, default=None, metavar="FILE.toml",
-                   help="write the best gains in the --gains TOML format")
+                   help="write the best gains in the --gains TOML format (default: no file)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -133,11 +130,12 @@ def _check_output_paths(args: argparse.Namespace) -> None:
 
 def run_tune(args: argparse.Namespace) -> int:
     """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
+    from .._cliargs import disturbance_from_args, reference_from_args
+    from .._output import OutputFiles
     from ..controllers import load_gains
-    from ..disturbances import Disturbance
     from ..plant import load_plant
     from .space import STAGE1_GAINS, SearchSpace, default_space
-    from .study import Study
+    from .study import Study, StudyVersionWarning
 
     if args.export_timing and args.export is None:
         raise ConfigError("--export-timing adds columns to the --export file; give --export CSV too")
@@ -151,34 +149,38 @@ def run_tune(args: argparse.Namespace) -> int:
         spec = load_gains(args.fix_gains, "pd-pd")
         space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
     plant = load_plant(args.plant)
-    dkw: dict[str, Any] = {"kind": args.disturbance, "redraw": args.redraw}
-    if args.amplitude is not None:
-        dkw["amplitude"] = args.amplitude
-    dist = Disturbance(**dkw)
-    for name in ("export", "gains_out"):
+    dist = disturbance_from_args(args)
+    ref = reference_from_args(args)
+    for name in ("export", "gains_out"):  # before the work: a missing or read-only folder
         target = getattr(args, name)
-        if target is None:
-            continue
-        flag = f"--{name.replace('_', '-')}"
-        if Path(target).is_dir():
-            raise ConfigError(f"{flag} {target!r} is a directory; give a file path")
-        if not Path(target).parent.is_dir():
-            raise ConfigError(f"{flag} {target!r}: directory {str(Path(target).parent)!r} does not exist")
-    with Study(
-        args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
-        disturbance=dist, reference=args.reference, plant=plant, repeats=args.repeats, noise=args.noise,
-        penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option),
-    ) as study:
+        if target is not None:
+            OutputFiles.check(target, f"--{name.replace('_', '-')}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", StudyVersionWarning)
+        study = Study(
+            args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
+            disturbance=dist, reference=ref, plant=plant, repeats=args.repeats, noise=args.noise,
+            penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option),
+        )
+    for w in caught:
+        if issubclass(w.category, StudyVersionWarning):
+            print(f"flexjoint: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
+        else:  # pragma: no cover - other warnings keep their usual route
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    with study:
         result = study.run(progress=not args.no_progress)
-    if args.export:
-        result.to_csv(args.export, timing=args.export_timing)
-    if args.gains_out:
-        if result.best_spec is not None:
-            Path(args.gains_out).write_text(result.to_toml(), encoding="utf-8")
-        else:
-            ran = f"all {result.episodes} episodes diverged" if result.episodes else "no episode has run"
-            print(f"flexjoint: warning: --gains-out {args.gains_out!r} not written: no episode finished "
-                  f"without diverging ({ran}), so there are no best gains", file=sys.stderr)
+    saved = (f"the study {args.study!r} is saved, so rerunning with another path only writes the outputs "
+             "(no episode is run again)")
+    write_gains = bool(args.gains_out) and result.best_spec is not None
+    with OutputFiles(note=saved) as files:  # all outputs or none; each replaced, never written through
+        if args.export:
+            result.to_csv(files.path(args.export, "--export"), timing=args.export_timing)
+        if write_gains:
+            files.path(args.gains_out, "--gains-out").write_text(result.to_toml(), encoding="utf-8")
+    if args.gains_out and not write_gains:
+        ran = f"all {result.episodes} episodes diverged" if result.episodes else "no episode has run"
+        print(f"flexjoint: warning: --gains-out {args.gains_out!r} not written: no episode finished "
+              f"without diverging ({ran}), so there are no best gains", file=sys.stderr)
     if args.json:
         out = result.to_dict()
         if result.best_spec is not None:
@@ -202,7 +204,10 @@ class _Parser(argparse.ArgumentParser):
 def main(argv: Sequence[str] | None = None) -> int:
     """Stand-alone ``tune`` command (``python -m flexjoint.tuning.cli``)."""
     try:
-        parser = _Parser(prog="flexjoint tune", description="Tune a controller in a resumable study.")
+        from .._cliargs import DefaultsHelpFormatter
+
+        parser = _Parser(prog="flexjoint tune", description="Tune a controller in a resumable study.",
+                         formatter_class=DefaultsHelpFormatter)
         add_tune_arguments(parser)
         return run_tune(parser.parse_args(argv))
     except FlexjointError as exc:
