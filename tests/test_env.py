@@ -23,6 +23,7 @@ from flexjoint import (
     simulate_batch,
 )
 from flexjoint.env import ENV_ID, MAX_EPISODE_STEPS, FlexibleJointEnv, register_envs
+from flexjoint.kernel import INTEGRATORS
 
 U_MAX = 256.0
 
@@ -209,7 +210,7 @@ def test_return_equals_minus_cost_and_same_states(reference: str, controller: st
         Disturbance(kind="pulse", amplitude=-20.0, t0=1.0, width=0.2),
     ],
 )
-@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)  # every integrator, as docs/env.md says
 def test_disturbed_episode_matches_kernel(disturbance: Disturbance, integrator: str) -> None:
     seed = 11
     spec = paper_preset("pd-pd")
