@@ -105,9 +105,16 @@ class Reference:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> Reference:
-        """Build from a mapping; unknown keys are an error."""
+        """Build from a mapping; unknown keys are an error.
+
+        ``switch_time = None`` (how strict JSON stores ``inf``) means a step that never
+        switches back.
+        """
         check_keys("reference", data, cls.__dataclass_fields__)
-        return cls(**dict(data))
+        fields = dict(data)
+        if "switch_time" in fields and fields["switch_time"] is None:
+            fields["switch_time"] = math.inf
+        return cls(**fields)
 
     def to_array(self) -> NDArray[np.float64]:
         """Pack for the kernel: ``[kind, A, a, b, c, 0]`` (:data:`REF_ROW` floats).
