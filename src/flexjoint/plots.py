@@ -189,3 +189,90 @@ def plot_convergence_curves(curves: dict[str, np.ndarray], path: str | Path, *, 
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="best", fontsize="small")
     return save_figure(fig, path, formats)
+
+
+def plot_membership_it2(
+    path: str | Path, *, blur: Any = None, height: Any = None,
+    e_domain: tuple[float, float] | None = None, de_domain: tuple[float, float] | None = None,
+    formats: Sequence[str] = ("png",),
+) -> list[Path]:
+    """Interval type-2 terms of the error and error-rate inputs, footprint of uncertainty shaded.
+
+    Each of the five terms NB … PB is drawn as its upper membership (solid), its lower
+    membership (dashed) and the footprint between them (shaded), over the type-1 triangle
+    (dotted). The figure is drawn on a :class:`matplotlib.figure.Figure` with its own Agg
+    canvas: Matplotlib's global backend is left alone.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output path; the suffix is replaced by each of ``formats``.
+    blur, height : float or (float, float), optional
+        Blur ``β ∈ [0, 1)`` and lower height ``h ∈ (0, 1]``, for both inputs or as
+        ``(e input, de input)``; the defaults of :mod:`flexjoint.fuzzy_it2` when omitted.
+    e_domain, de_domain : (float, float), optional
+        Input domains (rad and rad/s); the regulators' defaults when omitted.
+    formats : sequence of str
+        File formats (``"png"``, ``"svg"``, ``"pdf"`` …).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .fuzzy import DE_DOMAIN, E_DOMAIN, TERMS, membership
+    from .fuzzy_it2 import DEFAULT_BLUR, DEFAULT_HEIGHT, Footprint, membership_it2
+
+    fp = Footprint.of(DEFAULT_BLUR if blur is None else blur, DEFAULT_HEIGHT if height is None else height)
+    panels = (
+        ("angle error e (rad)", E_DOMAIN if e_domain is None else e_domain, fp.blur_e, fp.height_e),
+        ("velocity error de (rad/s)", DE_DOMAIN if de_domain is None else de_domain, fp.blur_de, fp.height_de),
+    )
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    fig = Figure(figsize=(7.5, 6.6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 1)
+    for ax, (xlabel, domain, b, h) in zip(axes, panels, strict=True):
+        lo, hi = float(domain[0]), float(domain[1])
+        pad = 0.15 * (hi - lo)
+        x = np.linspace(lo - pad, hi + pad, 1201)
+        lower, upper = membership_it2(x, (lo, hi), b, h)
+        t1 = membership(x, (lo, hi))
+        for i in range(len(TERMS)):
+            color = f"C{i}"
+            ax.fill_between(x, lower[:, i], upper[:, i], color=color, alpha=0.25, lw=0)
+            ax.plot(x, upper[:, i], color=color, lw=1.5)
+            ax.plot(x, lower[:, i], color=color, lw=1.2, ls="--")
+            ax.plot(x, t1[:, i], color="0.3", lw=0.8, ls=":")
+        ax.axvspan(lo - pad, lo, color="0.9")
+        ax.axvspan(hi, hi + pad, color="0.9")
+        ax.set_xlim(lo - pad, hi + pad)
+        ax.set_ylim(-0.02, 1.05)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("membership grade")
+        ax.set_title(f"{xlabel.split(' (')[0]}: blur β = {b:g}, lower height h = {h:g}", fontsize="medium")
+        ax.grid(alpha=0.3)
+    handles = [Line2D([], [], color=f"C{i}", lw=2) for i in range(len(TERMS))] + [
+        Line2D([], [], color="k", lw=1.5), Line2D([], [], color="k", lw=1.2, ls="--"),
+        Patch(color="0.5", alpha=0.35, lw=0), Line2D([], [], color="0.3", lw=0.8, ls=":"),
+        Patch(color="0.9")]
+    names = [*TERMS, "upper", "lower", "footprint", "type-1", "clipped to the edge"]
+    fig.legend(handles, names, loc="lower center", ncol=5, fontsize="small", frameon=False)
+    fig.suptitle("Interval type-2 terms and their footprint of uncertainty")
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    base = Path(path).with_suffix("")
+    out = []
+    for fmt in formats:
+        target = base.with_suffix("." + fmt)
+        meta: dict[str, Any] = {"Date": None} if fmt == "svg" else {}
+        # A fixed SVG id salt keeps reruns byte-identical (rc_context restores the setting).
+        with matplotlib.rc_context({"svg.hashsalt": "flexjoint"}):
+            fig.savefig(target, dpi=130, bbox_inches="tight", metadata=meta)
+        out.append(target)
+    return out
