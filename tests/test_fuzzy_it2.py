@@ -420,8 +420,9 @@ def test_continuous_approach_to_type1(e, de, kpb, kdb, method):
     for eps in (1e-2, 1e-4, 1e-6, 1e-9):
         got = flr_it2(e, de, kpb, kdb, blur=eps, height=1 - eps, type_reduction=method)
         # The centroid interval holds the type-1 output and is O(eps) wide: every rule's
-        # firing interval is O(eps) wide and the lower firing grades sum to about 1.
-        bound = 10 * eps * span + scale_tol(kpb, kdb)
+        # firing interval is O(eps) wide and the lower firing grades sum to about 1
+        # (on 20 000 random inputs the largest |IT2 - T1| is 0.25 eps span).
+        bound = eps * span + scale_tol(kpb, kdb)
         assert abs(float(got[0]) - float(t1[0])) <= bound
         assert abs(float(got[1]) - float(t1[1])) <= bound
 
