@@ -720,6 +720,9 @@ class BatchResult:
         name = self.controllers[b]
         return _unpack(controller_family(name), name, self.gains[b])
 
+    def _plant(self, b: int) -> PlantParams:
+        return PlantParams(**dict(zip(PLANT_FIELDS, self.plants[b].tolist(), strict=True)))
+
     def episode(self, b: int = 0) -> EpisodeRecord:
         """Episode ``b`` as an :class:`EpisodeRecord` (with or without ``record=True``)."""
         i = self._index(b)
