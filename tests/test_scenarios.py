@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_kernel import PLANT_DEFAULT, numpy_uniform, ref_control, ref_rhs
 
 from flexjoint import Disturbance, SimConfig, paper_preset, simulate, simulate_batch
 from flexjoint.errors import ConfigError, ParameterError
 from flexjoint.plant import PLANT_FIELDS, PlantParams
 from flexjoint.scenarios import SCENARIOS, Randomization, Scenario
+from test_kernel import PLANT_DEFAULT, numpy_uniform, ref_control, ref_rhs
 
 GAINS = {
     name: {**paper_preset(name).to_mapping()}
