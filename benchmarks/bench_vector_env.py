@@ -1,4 +1,4 @@
-"""Speed of the native vector environment against Gymnasium's SyncVectorEnv (issue 17).
+"""Speed of the native vector environment against Gymnasium's SyncVectorEnv.
 
 What is timed, side by side in one run, for ``N`` environments (1024 by default), the
 default environment (step reference, no disturbance) and the paper's uniform
@@ -9,7 +9,8 @@ disturbance, with random float32 actions:
    steps, after a warm-up that compiles the kernel. Autoresets happen inside (episodes
    of 200 steps).
 2. ``gymnasium.vector.SyncVectorEnv`` of ``gymnasium.make(...)`` single environments
-   (``vectorization_mode="sync"``) with the same ``N``: ``--sync-steps`` vector steps.
+   (``vectorization_mode="sync"``) with the same ``N``: best of 3 blocks of
+   ``--sync-steps`` vector steps.
 
 Printed: environment steps per second (``N`` × vector steps / s), the ratio, and the
 targets (≥ 10⁶ env steps/s; ≥ 50× SyncVectorEnv). Also the per-call overhead at
@@ -56,12 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, default=1024)
     parser.add_argument("--steps", type=int, default=400, help="native vector steps per timed block")
-    parser.add_argument("--sync-steps", type=int, default=20, help="SyncVectorEnv vector steps timed")
+    parser.add_argument("--sync-steps", type=int, default=10, help="SyncVectorEnv vector steps per timed block")
     parser.add_argument("--quick", action="store_true", help="a smoke run (few steps)")
     parser.add_argument("--output", type=Path, default=None, help="write the results as JSON here")
     args = parser.parse_args(argv)
     n = args.num_envs
-    steps, sync_steps, blocks = (args.steps, args.sync_steps, 5) if not args.quick else (20, 3, 2)
+    steps, sync_steps, blocks = (args.steps, args.sync_steps, 5) if not args.quick else (20, 2, 2)
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"flexjoint native vector env vs SyncVectorEnv, N = {n}, {platform.processor() or platform.machine()}, "
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", **kwargs)
         sync.reset(seed=0)
         time_steps(sync, actions, 1, 1)
-        t_sync = time_steps(sync, actions, sync_steps, 1)
+        t_sync = time_steps(sync, actions, sync_steps, min(blocks, 3))
         sync.close()
         row = {"scenario": name, "num_envs": n, "native_env_steps_per_s": n / t_native,
                "sync_env_steps_per_s": n / t_sync, "speedup": t_sync / t_native,

@@ -42,8 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     render_mode = "rgb_array" if args.output is not None else None
+    # float64 observations: the PD policy then sees the exact state and the return is exactly -J
     env = gym.make(
-        ENV_ID, reference=args.reference, disturbance=args.disturbance, render_mode=render_mode
+        ENV_ID, reference=args.reference, disturbance=args.disturbance, render_mode=render_mode,
+        dtype="float64",
     )
     base = env.unwrapped
     assert isinstance(base, FlexibleJointEnv)  # for the type checker

@@ -59,8 +59,8 @@ MAX_EPISODE_STEPS: int = SimConfig().n_control
 #: ``kp1, kp2 ∈ [0, 150]``: the smallest power of two above the step torque of the box's
 #: upper corner at ``t = 0``, ``(kp1 I_l + m g l)(1 + kp2 / k) = 387.5`` N·m (the largest
 #: torque any gain set of the box applies to the step from rest), and above the peak torque
-#: of the box-optimal gains over a whole episode (≈ 288 N·m, ≈ 306 N·m under the uniform
-#: disturbance). A power of two, so ``u_max * (u / u_max) == u`` exactly for every torque.
+#: of the box-optimal gains over a whole episode (288 N·m; 296 N·m at most under the uniform
+#: disturbance, 100 seeds). A power of two, so ``u_max * (u / u_max) == u`` exactly.
 #: ``docs/env.md`` shows the computation; ``tests/test_env.py`` repeats it.
 DEFAULT_U_MAX = 512.0
 #: Default extra penalty (rad) subtracted from the reward of the step that diverges.
