@@ -9,6 +9,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 import flexjoint
@@ -433,6 +435,20 @@ def test_randomize_mapping_and_option() -> None:
     assert 47.5 <= plain.episode.plant.k <= 52.5 and plain.episode.plant.k != 50.0
     plain.reset(seed=0)
     assert plain.episode.plant == PlantParams()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**63 - 1),
+       spread=st.dictionaries(st.sampled_from(RANDOMIZED_FIELDS), st.floats(0.0, 99.99), min_size=1))
+def test_property_randomized_parameters_stay_in_their_band(seed: int, spread: dict[str, float]) -> None:
+    env = FlexibleJointEnv(randomize=spread)
+    env.reset(seed=seed)
+    drawn, nominal = env.episode.plant.to_dict(), PlantParams().to_dict()
+    for name, value in nominal.items():
+        p = spread.get(name, 0.0) / 100.0
+        assert value * (1 - p) <= drawn[name] <= value * (1 + p) * (1 + 1e-15)
+        if p == 0.0:
+            assert drawn[name] == value
 
 
 @pytest.mark.parametrize(

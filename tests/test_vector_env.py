@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from gymnasium.vector.utils import batch_space
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import flexjoint  # noqa: F401 - registers the environment
 from flexjoint import ConfigError, Disturbance, ParameterError, PlantParams, Reference
@@ -145,6 +147,30 @@ def test_equal_with_reset_options_and_partial_resets() -> None:
         130: {"seed": [1, 2, 3, 4]},
     }
     compare(*make_pair(disturbance="uniform"), steps=400, resets=resets)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    seed=st.integers(0, 2**63 - 3),
+    actions=st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=2, max_size=2),
+                     min_size=1, max_size=25),
+    disturbance=st.sampled_from(["none", "uniform", "sine"]),
+    steps=st.integers(1, 9),
+    spread=st.one_of(st.none(), st.floats(0.0, 99.0)),
+)
+def test_property_any_actions_match_the_single_env(
+    seed: int, actions: list[list[float]], disturbance: str, steps: int, spread: float | None
+) -> None:
+    # any float32 actions (huge, infinite or NaN ones diverge), any seed, short episodes
+    kwargs = {"disturbance": disturbance, "max_episode_steps": steps, "randomize": spread}
+    native, sync = make_pair(num_envs=2, **kwargs)
+    assert_same(native.reset(seed=seed), sync.reset(seed=seed), "reset")
+    for a in actions:
+        act = np.array(a, dtype=np.float32).reshape(2, 1)
+        got, want = native.step(act), sync.step(act)
+        assert_same(got, want, "step")
+        assert native.observation_space.contains(got[0])
+        assert np.all(got[1] <= 0.0)
 
 
 # ---------------------------------------------------------------- Gymnasium contract
