@@ -15,11 +15,11 @@ its disturbance from Gymnasium's ``np_random`` = ``numpy.random.default_rng(seed
 one from the kernel's bit-exact compiled copy of that stream; both integrate with
 :func:`flexjoint.kernel.integrate`. See ``docs/env.md``.
 
-The compiled pieces it builds on, all imported here and nowhere else in this module:
-:func:`flexjoint.kernel.integrate` and ``flexjoint.kernel._deterministic_disturbance``
-(with :data:`flexjoint.kernel.INTEGRATORS` through :mod:`flexjoint.env`),
-:func:`flexjoint._rng.pcg64_seed` / :func:`flexjoint._rng.pcg64_draw` and
-:func:`flexjoint.references.reference_value`.
+The compiled pieces it builds on: :func:`flexjoint.kernel.integrate`,
+``flexjoint.kernel._deterministic_disturbance`` and :data:`flexjoint.kernel.INTEGRATORS`
+(all three through :mod:`flexjoint.env`, whose one ``from .kernel import`` line is the
+environments' only dependence on the kernel), :func:`flexjoint._rng.pcg64_seed` /
+:func:`flexjoint._rng.pcg64_draw` and :func:`flexjoint.references.reference_value`.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._rng import pcg64_draw, pcg64_seed
 from .disturbances import Disturbance
-from .env import (
+from .env import (  # the kernel's names come through env.py's one import of flexjoint.kernel
     DEFAULT_DIVERGENCE_PENALTY,
     INTEGRATORS,
     RANDOMIZED_INDEX,
@@ -45,11 +45,12 @@ from .env import (
     EpisodeTemplate,
     Settings,
     _check_seed,
+    _deterministic_disturbance,
     _Renderer,
+    integrate,
     plant_stream,
 )
 from .errors import ConfigError, ParameterError
-from .kernel import _deterministic_disturbance, integrate
 from .plant import PLANT_FIELDS, PlantParams
 from .references import Reference, reference_value
 from .simulate import MAX_SEED, SimConfig
