@@ -136,6 +136,13 @@ def test_check_env_with_render_no_warnings() -> None:
     env.close()
 
 
+def test_raw_env_steps_and_renders_before_reset() -> None:
+    env = FlexibleJointEnv(render_mode="rgb_array")
+    assert env.render().shape == (400, 400, 3)
+    _, reward, *_ = env.step(np.zeros(1, dtype=np.float32))
+    assert reward == -1.0  # the first observation's error, as after reset()
+
+
 def test_render_without_mode_warns_and_returns_none() -> None:
     env = FlexibleJointEnv()
     env.reset(seed=0)

@@ -654,6 +654,7 @@ class FlexibleJointEnv(gym.Env[NDArray[np.floating[Any]], NDArray[np.floating[An
         self._u = 0.0
         self._diverged = False
         self._ended = False
+        self._observe()  # e1 and x1d of the first observation (so step/render work before reset)
 
     def _observe(self) -> NDArray[np.floating[Any]]:
         t_ref = min(self._n, self._n_control - 1) * self._tc
