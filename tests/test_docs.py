@@ -14,6 +14,7 @@ import argparse
 import ast
 import importlib
 import re
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -21,15 +22,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]
-FENCE = re.compile(r"```([A-Za-z]*)\n(.*?)```", re.S)
+FENCE = re.compile(r"^([ \t]*)```([A-Za-z]*)\n(.*?)^[ \t]*```", re.S | re.M)
 
 
 def _blocks(lang: str | None = None) -> list[tuple[Path, str, str]]:
     out = []
     for path in DOCS:
-        for block_lang, body in FENCE.findall(path.read_text(encoding="utf-8")):
+        for _indent, block_lang, body in FENCE.findall(path.read_text(encoding="utf-8")):
             if lang is None or block_lang == lang:
-                out.append((path, block_lang, body))
+                out.append((path, block_lang, textwrap.dedent(body)))
     return out
 
 
@@ -93,7 +94,7 @@ def test_documented_command_lines_use_real_options() -> None:
     for path in DOCS:
         text = path.read_text(encoding="utf-8")
         lines: list[tuple[str, str]] = []  # (command, text)
-        for lang, body in FENCE.findall(text):
+        for _indent, lang, body in FENCE.findall(text):
             if lang == "python":
                 continue
             cmd = None
