@@ -16,6 +16,7 @@ EXAMPLES = ROOT / "examples"
 CASES: dict[str, tuple[list[str], list[str]]] = {
     "quickstart.py": (["--reference", "sine"], ["quickstart.png"]),
     "batch_sweep.py": (["--points", "5", "--seeds", "2"], []),
+    "user_law.py": (["--episodes", "20"], []),
     "gym_rollout.py": (
         ["--episodes", "1", "--disturbance", "none"], ["gym_rollout.png", "gym_frame.png"]
     ),
@@ -29,7 +30,7 @@ def run_example(name: str, *args: str) -> subprocess.CompletedProcess[str]:
     env["MPLBACKEND"] = "Agg"
     return subprocess.run(
         [sys.executable, str(EXAMPLES / name), *args],
-        capture_output=True, text=True, env=env, cwd=ROOT, timeout=120, check=False,
+        capture_output=True, text=True, env=env, cwd=ROOT, timeout=300, check=False,
     )
 
 
@@ -52,3 +53,5 @@ def test_example_runs(name: str, tmp_path: Path) -> None:
         ret = float(lines[0].split("return ")[1].split(",")[0])
         cost = float(next(ln for ln in lines if "J = " in ln).split("J = ")[1].split()[0])
         assert ret == pytest.approx(-cost, abs=1e-4)
+    if name == "user_law.py":  # both user-law paths reproduce the built-in law exactly
+        assert proc.stdout.count("identical costs: True") == 2, proc.stdout

@@ -20,7 +20,9 @@ from .disturbances import Disturbance
 from .errors import ConfigError, FlexjointError, ParameterError, StudyError
 from .plant import PlantParams, dynamics, load_plant
 from .references import Reference
+from .scenarios import Randomization, Scenario
 from .simulate import BatchResult, SimConfig, Trajectory, simulate, simulate_batch
+from .userlaw import UserLaw, UserSpec
 
 __version__ = "0.1.0"
 
@@ -36,10 +38,14 @@ __all__ = [
     "FlexjointError",
     "ParameterError",
     "PlantParams",
+    "Randomization",
     "Reference",
+    "Scenario",
     "SimConfig",
     "StudyError",
     "Trajectory",
+    "UserLaw",
+    "UserSpec",
     "__version__",
     "control",
     "dynamics",

@@ -105,6 +105,9 @@ class ControllerFamily:
         ``pack(spec) -> ndarray`` packing a controller object of this family.
     unpack : callable, optional
         ``unpack(name, row) -> spec``, the inverse of ``pack``.
+    aux : callable, optional
+        ``aux(config) -> ndarray``: the per-batch constants the law reads (default: the
+        fuzzy input domains ``[e_lo, e_hi, de_lo, de_hi]`` of the simulation config).
     """
 
     name: str
@@ -116,6 +119,7 @@ class ControllerFamily:
     cache: bool = True
     pack: Callable[[Any], Any] | None = field(default=None, compare=False)
     unpack: Callable[[str, Any], Any] | None = field(default=None, compare=False)
+    aux: Callable[[Any], Any] | None = field(default=None, compare=False)
 
     def variant(self, controller: str) -> int:
         """Variant number of ``controller`` in this family."""
@@ -131,21 +135,28 @@ _FAMILIES: dict[str, ControllerFamily] = {}
 _BY_CONTROLLER: dict[str, ControllerFamily] = {}
 
 
-def register_controller_family(family: ControllerFamily) -> ControllerFamily:
+def register_controller_family(family: ControllerFamily, *, replace: bool = False) -> ControllerFamily:
     """Register a controller family so that its controller names resolve (idempotent).
+
+    With ``replace`` (user laws), a family already serving one of the names is removed
+    first.
 
     Raises
     ------
     ConfigError
-        If another family already registered one of its names.
+        If another family already registered one of its names (and not ``replace``).
     """
     old = _FAMILIES.get(family.name)
-    if old is not None and old is not family:
+    if old is not None and old is not family and not replace:
         raise ConfigError(f"a controller family named {family.name!r} is already registered")
     for name in family.controllers:
         other = _BY_CONTROLLER.get(name)
         if other is not None and other.name != family.name:
-            raise ConfigError(f"controller {name!r} already belongs to family {other.name!r}")
+            if not replace:
+                raise ConfigError(f"controller {name!r} already belongs to family {other.name!r}")
+            _FAMILIES.pop(other.name, None)
+            for n in other.controllers:
+                _BY_CONTROLLER.pop(n, None)
     _FAMILIES[family.name] = family
     for name in family.controllers:
         _BY_CONTROLLER[name] = family

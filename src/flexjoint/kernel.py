@@ -554,16 +554,24 @@ def compiled_kernel(plant: PlantFamily, law: ControllerFamily, integrator: str) 
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}")
-    key = f"{plant.name}_{law.name}_{integrator}".replace("-", "_")
-    if law.cache:
+    # Families that share a compiled law (every Python user law) share the compiled loop; a
+    # cached loop is named after its (unique, registered) family, so cache entries never mix.
+    name = law.name if law.cache else getattr(getattr(law.law, "py_func", law.law), "__name__", "law")
+    return _compiled_kernel(plant, law.law, int(law.work_size), bool(law.cache), name, integrator)
+
+
+@cache
+def _compiled_kernel(plant: PlantFamily, law_fn: Any, work_size: int, cache: bool, name: str, integrator: str) -> Any:
+    key = f"{plant.name}_{name}_{integrator}".replace("-", "_").replace(":", "_")
+    if cache:
         key += f"_{_source_digest()}"
-    opts: dict[str, Any] = {"cache": law.cache, "nogil": True, "error_model": "numpy"}
+    opts: dict[str, Any] = {"cache": cache, "nogil": True, "error_model": "numpy"}
     episode = numba.njit(**opts)(rebind(
         _episode_py, f"_episode_{key}",
         _P_DIMS=plant.dims, _P_WORK=plant.work_size, _P_INIT=plant.init,
         _P_STEP=plant.steps[integrator],
         _P_ZERO_D=plant.zero_d, _P_DRAW=plant.draw_uniform, _P_DET=plant.deterministic_d,
-        _LAW=law.law, _LAW_WORK=int(law.work_size), _store=_store, _row=_row,
+        _LAW=law_fn, _LAW_WORK=work_size, _store=_store, _row=_row,
     ))
     return numba.njit(**opts)(rebind(_batch_py, f"_batch_{key}", _EPISODE=episode))
 

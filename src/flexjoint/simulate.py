@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from typing import Any
 
 import numba
 import numpy as np
+from numba.core.errors import NumbaWarning
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_real, positive
@@ -808,6 +810,13 @@ def _specs_to_family(
     return family, names, g
 
 
+def _aux(family: ControllerFamily, cfg: SimConfig) -> NDArray[np.float64]:
+    """The family's per-batch constants (by default the FLR input domains)."""
+    if family.aux is None:
+        return fuzzy_domain_array(cfg.e_domain, cfg.de_domain)
+    return np.ascontiguousarray(family.aux(cfg), dtype=np.float64)
+
+
 def _rows(arr: NDArray[Any], B: int, dtype: Any) -> NDArray[Any]:
     """A fresh C-contiguous copy with leading axis ``B`` (or 1 when shared by every episode)."""
     n = B if arr.shape[0] == B else 1
@@ -818,6 +827,12 @@ def _rows(arr: NDArray[Any], B: int, dtype: Any) -> NDArray[Any]:
 
 def _run_threaded(run: Any, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutputs, threads: int) -> None:
     """Run a batch in ``threads`` threads, each on contiguous chunks of episodes (the kernel releases the GIL)."""
+    with warnings.catch_warnings():  # a Python user law compiles an object-mode block: documented, slow
+        warnings.filterwarnings("ignore", message=".*Code running in object mode", category=NumbaWarning)
+        _run_chunks(run, inp, cfg, out, threads)
+
+
+def _run_chunks(run: Any, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutputs, threads: int) -> None:
     B = out.cost.shape[0]
     if threads <= 1 or B < MIN_THREADED_BATCH:
         run(inp, cfg, out)
@@ -944,7 +959,7 @@ def simulate_batch(
         rec_d=np.zeros((rb, n_steps if record else 1, 2)),
     )
     settings = BatchSettings(
-        dist=dist.to_array(), aux=fuzzy_domain_array(cfg.e_domain, cfg.de_domain), dt=float(cfg.dt),
+        dist=dist.to_array(), aux=_aux(family, cfg), dt=float(cfg.dt),
         spc=int(spc), n_control=int(n_control), integrator=int(INTEGRATORS.index(cfg.integrator)),
         limit=float(cfg.divergence_limit), record=bool(record),
     )
@@ -1046,8 +1061,10 @@ def simulate(
             f"simulate runs one episode, but got a sequence of {len(spec)} ControllerSpecs; "
             "use simulate_batch for several"
         )
-    if not isinstance(spec, ControllerSpec):
-        raise ConfigError(f"simulate needs a ControllerSpec, got {type(spec).__name__}")
+    if isinstance(spec, str) or not hasattr(spec, "name"):
+        raise ConfigError(f"simulate needs a controller object (a ControllerSpec or another family's spec), "
+                          f"got {type(spec).__name__}")
+    controller_family(spec.name)  # a registered controller
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ParameterError(
             f"seed must be an integer, got {seed!r}"
