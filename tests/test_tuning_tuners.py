@@ -6,7 +6,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pytest
 
-from flexjoint import ConfigError
+from flexjoint import ConfigError, paper_preset
 from flexjoint.tuning import (
     DEFAULT_TUNER,
     TUNERS,
@@ -140,6 +140,75 @@ def test_lean_gp_gives_the_stock_gp_numbers_on_the_8d_flr_space():
     stock.optimizer._gp = GaussianProcessRegressor(  # type: ignore[attr-defined]
         **stock.optimizer._gp.get_params(deep=False))  # type: ignore[attr-defined]
     assert _drive(lean, obj, 12) == _drive(stock, obj, 12)
+
+
+def _fitted_paper_tuner(space: Any, n: int, seed: int) -> Tuner:
+    obj = Objective(space)
+    t = make_tuner("paper", space, tuner_seed(seed), n + 2)
+    _drive(t, obj, n)
+    opt = t.optimizer  # type: ignore[attr-defined]
+    opt.acquisition_function._fit_gp(opt._gp, opt._space)
+    return t
+
+
+@pytest.mark.parametrize(("space", "n"), [(SPACE, 12), (flr_space("fuzzy-fuzzy", paper_preset("pd-pd")), 9),
+                                          (default_space("single-pd"), 7)])
+def test_lean_acquisition_equals_stock_point_for_point(space: Any, n: int) -> None:
+    """LeanUCB's one-point evaluation gives the stock acquisition's bits (random points, box corners)."""
+    from bayes_opt import acquisition
+
+    from flexjoint.tuning._leangp import LeanUCB
+
+    t = _fitted_paper_tuner(space, n, 4)
+    opt = t.optimizer  # type: ignore[attr-defined]
+    assert isinstance(opt.acquisition_function, LeanUCB)
+    lean = opt.acquisition_function._get_acq(opt._gp)
+    stock = acquisition.UpperConfidenceBound._get_acq(opt.acquisition_function, opt._gp)
+    stock_class = acquisition.UpperConfidenceBound(kappa=2.576)._get_acq(opt._gp)
+    lo, hi = space.lower, space.upper
+    rng = np.random.default_rng(0)
+    points = [rng.uniform(lo, hi) for _ in range(300)] + [lo.copy(), hi.copy(), (lo + hi) / 2]
+    points += [np.array(opt._space.params[i]) for i in range(3)]  # at training points: variance ~ 0
+    for x in points:
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        a, b, c = lean(x), stock(x), stock_class(x)
+        assert a.shape == b.shape == (1,)
+        assert np.array_equal(a, b) and np.array_equal(a, c), (x, a, b)
+    batch = np.array(points[:50])
+    assert np.array_equal(lean(batch), stock(batch))  # batches take bayes_opt's own path
+
+
+def test_lean_acquisition_falls_back_where_it_does_not_apply() -> None:
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    from flexjoint.tuning._leangp import LeanGPR, _one_point_posterior
+
+    t = _fitted_paper_tuner(SPACE, 8, 2)
+    gp = t.optimizer._gp  # type: ignore[attr-defined]
+    assert _one_point_posterior(gp) is not None
+    stock = GaussianProcessRegressor(**gp.get_params(deep=False))
+    stock.fit(np.array(gp.X_train_), np.array(gp.y_train_))
+    assert _one_point_posterior(stock) is None  # not a LeanGPR
+    unfitted = LeanGPR(**gp.get_params(deep=False))
+    assert _one_point_posterior(unfitted) is None
+    plain = LeanGPR().fit(np.array(gp.X_train_), np.array(gp.y_train_))  # default RBF-type kernel
+    assert _one_point_posterior(plain) is None
+
+
+def test_paper_tuner_equals_stock_bayes_opt_over_a_longer_study():
+    """25 episodes of ``--tuner paper`` against bayes_opt with scikit-learn's GP and bayes_opt's UCB."""
+    from bayes_opt import BayesianOptimization, acquisition
+    from threadpoolctl import threadpool_limits
+
+    obj = Objective(SPACE)
+    mine = _drive(make_tuner("paper", SPACE, tuner_seed(9), 25), obj, 25)
+    with threadpool_limits(1):
+        opt = BayesianOptimization(
+            f=lambda **p: -obj(p), pbounds=dict(SPACE.bounds),
+            acquisition_function=acquisition.UpperConfidenceBound(kappa=2.576),
+            random_state=tuner_seed(9), verbose=0, allow_duplicate_points=True)
+        opt.maximize(init_points=5, n_iter=20)
+    assert [p for p, _ in mine] == [{k: float(v) for k, v in r["params"].items()} for r in opt.res]
 
 
 def test_lean_gp_predict_equals_sklearn_and_falls_back():

@@ -26,9 +26,11 @@ Built-in tuners (``--tuner NAME``):
     BLAS thread (``threadpoolctl``): 3–5× faster for these small matrices on a multi-core
     machine and independent of the core count, so studies repeat bit for bit. The GP
     object is :class:`flexjoint.tuning._leangp.LeanGPR`, scikit-learn's regressor with
-    the per-call input validation of ``predict`` skipped (same operations, bit-identical
-    numbers, about 2× faster suggestions: the acquisition search calls ``predict``
-    thousands of times per suggestion on one point each).
+    the per-call input validation of ``predict`` skipped, and the acquisition
+    :class:`flexjoint.tuning._leangp.LeanUCB`, bayes_opt's UCB evaluating one point
+    without bayes_opt's and scikit-learn's per-call layers: the acquisition search calls
+    it thousands of times per suggestion on one point each. Same operations, bit-identical
+    suggestions, 2.5–4× faster studies (``benchmarks/bench_paper_tuner.py``).
 ``random``
     Uniform random search: each ask draws every parameter in order from
     ``Generator(PCG64(tuner_seed)).uniform(lower, upper)``.
@@ -344,18 +346,19 @@ class PaperTuner(Tuner):
         if isinstance(init, bool) or not isinstance(init, int) or init < 1:
             raise ConfigError(f"init_points must be a positive integer, got {init!r}")
         self._init_points = init
-        from bayes_opt import BayesianOptimization, acquisition
+        from bayes_opt import BayesianOptimization
+
+        from ._leangp import LeanUCB, lean_copy
 
         self._opt = BayesianOptimization(
             f=None,
             pbounds=dict(space.bounds),
-            acquisition_function=acquisition.UpperConfidenceBound(kappa=kappa),
+            # bayes_opt's UCB with a lean one-point evaluation (same numbers, see _leangp)
+            acquisition_function=LeanUCB(kappa=kappa),
             random_state=self.seed,
             verbose=0,
             allow_duplicate_points=True,
         )
-        from ._leangp import lean_copy
-
         # Same GP, same numbers, without scikit-learn's per-call input checks (see _leangp).
         self._opt._gp = lean_copy(self._opt._gp)
         self.n_asked = 0
