@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
-
 from flexjoint import ControllerSpec, Disturbance, paper_preset, simulate
 from flexjoint.analysis import analyze, analyze_to_json
 from flexjoint.cli import main
@@ -17,15 +15,10 @@ FIGURES = [
     *(f"{kind}_{sig}" for kind in ("step", "sine") for sig in ("x1", "e1", "x3", "x3d", "u", "flr")),
     "single_pd", "ablation_x1", "better_tuning_x1",
     "membership_e", "membership_de", "rules_kp", "rules_kd",
+    "conventions", "integrator_free_oscillation", "roa_x1_x2",
 ]
-TABLES = ["tuned_values", "ablation_costs", "step_metrics", "stability"]
-
-
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("reproduce") / "out"
-    assert main(["reproduce", "--quick", "--output", str(out), "--no-progress"]) == 0
-    return out
+TABLES = ["tuned_values", "ablation_costs", "step_metrics", "stability", "paper_comparison", "conventions",
+          "integrators", "integrator_costs"]
 
 
 def test_every_promised_file(quick_run: Path) -> None:

@@ -1,11 +1,16 @@
-"""``flexjoint reproduce``: every figure and table of the paper (SPEC.md §7), and better tuning.
+"""``flexjoint reproduce``: every figure and table of the paper, and better tuning.
 
-The pipeline:
+What it computes is described in ``docs/method.md`` (§7). The pipeline:
 
 1. tunes every controller with the paper's protocol (``--tuner paper``: stage 1 pd-pd,
    stage 2 FLR bounds, ablations fuzzy-pd / pd-fuzzy, single-pd) and again with
    flexjoint's default tuner; studies are SQLite files under ``DIR/studies`` so a
-   rerun resumes instead of recomputing;
+   rerun resumes instead of recomputing. The tuning runs in worker processes driven
+   from a background thread, and everything that needs only the published values —
+   their evaluation, analysis, figures, the side-by-side comparison with the paper's
+   printed numbers, the sensitivity to conventions, the integrator artefact and the
+   regions of attraction — is computed meanwhile, so the run ends shortly after the
+   paper tuner's stage 1 → stage 2 chain;
 2. evaluates three parameter sets side by side — the paper's published values, the
    paper's protocol as reproduced here, and flexjoint's tuning — without disturbance
    and under the paper's uniform disturbance (common random numbers: every set sees
@@ -21,11 +26,12 @@ import csv
 import json
 import math
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -33,6 +39,7 @@ from ._validate import check_count, path_arg
 from .controllers import CONTROLLERS, ControllerSpec, paper_preset
 from .disturbances import Disturbance
 from .errors import ConfigError
+from .plant import PlantParams
 from .simulate import MAX_SEED, Trajectory, simulate, simulate_batch
 
 __all__ = ["ReproduceOptions", "add_reproduce_arguments", "reproduce", "run_reproduce"]
@@ -139,28 +146,80 @@ def _eval_seeds(seed: int, n: int) -> list[int]:
 # --------------------------------------------------------------------------- tuning
 
 
-def _tune(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
-    """Run the paper protocol with each tuner, all studies in one pool; return {tuner: result}."""
+class _TuningJob:
+    """:func:`flexjoint.tuning.pipelines.tune_protocols` running in a background thread.
+
+    The thread only drives the worker processes (it waits on them), so this process
+    stays free for the work that needs no tuned values. :meth:`result` joins it and
+    re-raises whatever it raised; a Ctrl-C reaches the workers as well (they save
+    their studies) and, once they have stopped, comes out of :meth:`result`.
+    """
+
+    def __init__(self, target: Callable[[], dict[str, Any]]) -> None:
+        self._target = target
+        self._value: dict[str, Any] | None = None
+        self._error: BaseException | None = None
+        self.wall_time_s = math.nan  # of the tuning itself
+        self._thread = threading.Thread(target=self._run, name="flexjoint-reproduce-tuning", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._value = self._target()
+        except BaseException as exc:  # handed to the main thread by result()/check()
+            self._error = exc
+        finally:
+            self.wall_time_s = time.perf_counter() - t0
+
+    def check(self) -> None:
+        """Raise the tuning's error now if it has already failed."""
+        if not self._thread.is_alive() and self._error is not None:
+            raise self._error
+
+    def wait(self) -> None:
+        """Wait for the thread, even across a Ctrl-C (the workers are stopping too)."""
+        interrupted = False
+        while self._thread.is_alive():
+            try:
+                self._thread.join(0.2)
+            except KeyboardInterrupt:
+                interrupted = True
+        if interrupted:
+            raise KeyboardInterrupt
+
+    def result(self) -> dict[str, Any]:
+        """The tuners' protocol results (joins the thread; re-raises its error)."""
+        self.wait()
+        if self._error is not None:
+            raise self._error
+        return cast(dict[str, Any], self._value)  # the thread ended without error: it set the value
+
+
+def _tune(opts: ReproduceOptions, run: _Run) -> _TuningJob:
+    """Start the paper protocol with each tuner, all studies in one pool; return the running job."""
     from .tuning import DEFAULT_TUNER
     from .tuning.pipelines import default_workers, tune_protocols
 
     tuners = ["paper"] + ([DEFAULT_TUNER] if DEFAULT_TUNER != "paper" else [])
-    t0 = time.perf_counter()
     workers = default_workers()
     run.log(f"[reproduce] tuning with {' and '.join(repr(t) for t in tuners)} "
-            f"({opts.stage_budget} episodes per stage, {workers} worker processes) …")
-    out = tune_protocols(
-        tuners, seed=opts.seed, budget=opts.stage_budget, disturbance=opts.tuning_disturbance,
-        study_dirs={t: run.out / "studies" / t for t in tuners}, progress=opts.progress,
-        parallel=True, workers=workers, elsewhere="another --output directory",
-    )
-    if any(res.interrupted for res in out.values()):
-        raise KeyboardInterrupt
-    for tuner, res in out.items():
-        run.log(f"[reproduce]   {tuner}: last study done after {res.wall_time_s:.1f} s "
-                f"(simulation {res.sim_time_s:.1f} s, tuner {res.tuner_time_s:.1f} s, summed over studies)")
-    run.log(f"[reproduce]   tuning done in {time.perf_counter() - t0:.1f} s")
-    return dict(out)
+            f"({opts.stage_budget} episodes per stage, {workers} worker processes) in the background …")
+
+    def target() -> dict[str, Any]:
+        out = tune_protocols(
+            tuners, seed=opts.seed, budget=opts.stage_budget, disturbance=opts.tuning_disturbance,
+            study_dirs={t: run.out / "studies" / t for t in tuners}, progress=opts.progress,
+            parallel=True, workers=workers, elsewhere="another --output directory",
+        )
+        if any(res.interrupted for res in out.values()):
+            raise KeyboardInterrupt
+        for tuner, res in out.items():
+            run.log(f"[reproduce]   {tuner}: last study done after {res.wall_time_s:.1f} s "
+                    f"(simulation {res.sim_time_s:.1f} s, tuner {res.tuner_time_s:.1f} s, summed over studies)")
+        return dict(out)
+
+    return _TuningJob(target)
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -173,8 +232,9 @@ def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int]) -> dict[str, d
         spec = specs[name]
         step = simulate(spec)
         sine = simulate(spec, reference="sine")
-        noisy = simulate_batch(spec, seeds=np.array(seeds), disturbance="uniform")
-        noisy_sine = simulate_batch(spec, seeds=np.array(seeds), disturbance="uniform", reference="sine")
+        noisy = simulate_batch(spec, seeds=np.array(seeds), disturbance="uniform", parallel=False)
+        noisy_sine = simulate_batch(spec, seeds=np.array(seeds), disturbance="uniform", reference="sine",
+                                    parallel=False)
         finite = noisy.cost[np.isfinite(noisy.cost)]
         finite_sine = noisy_sine.cost[np.isfinite(noisy_sine.cost)]
         out[name] = {
@@ -209,7 +269,7 @@ _SIGNALS = (
 
 
 def _tracking_figures(run: _Run, kind: str, specs: dict[str, ControllerSpec], seed: int) -> dict[str, str]:
-    """The six tracking plots of SPEC.md §7 for one reference, fuzzyPD vs PD."""
+    """The six tracking plots of one reference, fuzzyPD vs PD (``docs/method.md`` §7)."""
     from .plots import plot_comparison, pyplot, save_figure
 
     dist = Disturbance("uniform")
@@ -250,7 +310,8 @@ def _single_pd_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) ->
             lab += f", diverged at t = {tr.t[-1]:.2f} s"
         ax.plot(tr.t, np.clip(tr.states[:, 0], -3, 3), color=f"C{i}", label=lab)
         info[key] = {"diverged": tr.diverged, "cost": tr.cost,
-                     "diverged_at_s": float(tr.t[-1]) if tr.diverged else None}
+                     "diverged_at_s": float(tr.t[-1]) if tr.diverged else None,
+                     "settling_time_s": tr.metrics.settling_time_s, "final_error": tr.metrics.final_error}
     ax.axhline(1.0, color="k", ls="--", lw=1, label="reference")
     ax.set_ylim(-3.2, 3.2)
     ax.set_xlabel("time t (s)")
@@ -326,7 +387,9 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     """Run the whole reproduction; return the ``results.json`` content.
 
     Writes every figure and table into ``opts.output`` with ``report.md`` and
-    ``results.json``.
+    ``results.json``. The tuning runs in worker processes while this process computes
+    everything that depends only on the published values; what needs the tuned values
+    comes after the tuning.
     """
     from .cli import prepare_output_dir
 
@@ -337,11 +400,34 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     seeds = _eval_seeds(opts.seed, opts.n_eval_seeds)
     fig_seed = seeds[0]
 
-    protocol = _tune(opts, run)
+    job = _tune(opts, run)
+    try:
+        published = _all_specs_published()
+        run.log("[reproduce] published values: evaluation, analysis, figures, comparison with the paper …")
+        ev_published = _evaluate(published, seeds)
+        job.check()
+        stab_published = _stability({"published": published})["published"]
+        figures: dict[str, Any] = {}
+        figures["step"] = _tracking_figures(run, "step", published, fig_seed)
+        figures["sine"] = _tracking_figures(run, "sine", published, fig_seed)
+        figures["ablation"] = _ablation_figure(run, published, fig_seed)
+        figures["fuzzy"] = _fuzzy_figures(run)
+        job.check()
+        paper_part = _paper_sections(run, opts, seeds)
+        figures.update(paper_part.pop("figures"))
+        t_overlap = time.perf_counter() - t_start
+        run.log(f"[reproduce]   published-value work done after {t_overlap:.1f} s; waiting for the tuning …")
+        protocol = job.result()
+    except BaseException:
+        job.wait()  # let the workers save their studies before the error or Ctrl-C goes up
+        raise
     from .tuning import DEFAULT_TUNER
 
+    t_tuned = time.perf_counter()
+    t_tune = job.wall_time_s
+    run.log(f"[reproduce]   tuning done in {t_tune:.1f} s")
     specs: dict[str, dict[str, ControllerSpec]] = {
-        "published": _all_specs_published(),
+        "published": published,
         "paper_protocol": dict(protocol["paper"].specs),
         "flexjoint": dict(protocol[DEFAULT_TUNER].specs),
     }
@@ -352,21 +438,20 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         if name not in specs["flexjoint"]:
             specs["flexjoint"][name] = specs["paper_protocol"][name]
             not_tuned[name] = next(iter(protocol[DEFAULT_TUNER].skipped.values()), "not tuned")
-    t_tune = time.perf_counter() - t_start
-    run.log("[reproduce] evaluating the three parameter sets …")
-    evaluation = {key: _evaluate(group, seeds) for key, group in specs.items()}
-    run.log("[reproduce] stability analysis …")
-    stability = _stability(specs)
-    run.log("[reproduce] figures …")
-    figures: dict[str, Any] = {}
+    run.log("[reproduce] tuned values: evaluation, analysis, figures …")
+    evaluation = {"published": ev_published,
+                  **{key: _evaluate(specs[key], seeds) for key in ("paper_protocol", "flexjoint")}}
+    stability = {"published": stab_published,
+                 **_stability({key: specs[key] for key in ("paper_protocol", "flexjoint")})}
     figures["convergence"] = _convergence_figures(run, protocol)
-    figures["step"] = _tracking_figures(run, "step", specs["published"], fig_seed)
-    figures["sine"] = _tracking_figures(run, "sine", specs["published"], fig_seed)
     figures["single_pd"], single_info = _single_pd_figure(run, specs)
-    figures["ablation"] = _ablation_figure(run, specs["published"], fig_seed)
     figures["better_tuning"] = _better_tuning_figure(run, specs)
-    figures["fuzzy"] = _fuzzy_figures(run)
+    studies = {t: _study_summary(r) for t, r in protocol.items()}
+    from .paper import tuning_comparison
 
+    tuning_rows = tuning_comparison(studies.get("paper"), evaluation["paper_protocol"])
+    rows = paper_part.pop("rows") + tuning_rows
+    chain = [studies.get("paper", {}).get("stages", {}).get(s, {}).get("wall_time_s") for s in ("stage1", "stage2")]
     results: dict[str, Any] = {
         "options": {
             "quick": opts.quick, "seed": opts.seed, "budget": opts.stage_budget,
@@ -375,18 +460,25 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
             "tuners": {"paper_protocol": "paper", "flexjoint": DEFAULT_TUNER},
         },
         "tuned_values": {key: {n: group[n].to_mapping() for n in CONTROLLERS} for key, group in specs.items()},
-        "studies": {t: _study_summary(r) for t, r in protocol.items()},
+        "studies": studies,
         "evaluation": evaluation,
         "stability": stability,
         "single_pd": single_info,
         "flexjoint_not_tuned": not_tuned,
+        "paper_comparison": [r.to_dict() for r in rows],
+        "paper_comparison_trace": [r.trace() for r in rows],
+        **paper_part,
         "figures": figures,
-        "timing_s": {"tuning": t_tune},
+        "timing_s": {
+            "tuning": t_tune, "published_work": t_overlap,
+            "paper_chain": sum(c for c in chain if c is not None) if all(c is not None for c in chain) else None,
+        },
     }
     _write_tables(run, results)
-    results["timing_s"]["total"] = time.perf_counter() - t_start
     from .report import write_report
 
+    results["timing_s"]["after_tuning"] = time.perf_counter() - t_tuned
+    results["timing_s"]["total"] = time.perf_counter() - t_start
     report_path = write_report(run.out, results)
     run.files.append(report_path)
     results_path = run.out / "results.json"
@@ -395,6 +487,53 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     results_path.write_text(json.dumps(json.loads(strict_json(results)), indent=2) + "\n", encoding="utf-8")
     run.log(f"[reproduce] done in {results['timing_s']['total']:.1f} s; report: {report_path}")
     return results
+
+
+def _paper_sections(run: _Run, opts: ReproduceOptions, seeds: list[int]) -> dict[str, Any]:
+    """The sections about the paper's own numbers, from the published values only.
+
+    Sensitivity of the four costs to the conventions, the Euler artefact (free
+    oscillation and closed-loop costs per integrator), the regions of attraction, and
+    the side-by-side rows (all but the tuning claims). Returns the ``results.json``
+    entries, with ``"rows"`` (:class:`flexjoint.paper.ComparisonRow`) and ``"figures"``.
+    """
+    from .artefact import INTEGRATORS_SHOWN, free_oscillation, integrator_costs, plot_free_oscillation
+    from .paper import ComparisonInputs, paper_comparison
+    from .sensitivity import convention_sensitivity, plot_sensitivity
+
+    sens = convention_sensitivity(seeds)
+    figures = {"conventions": run.fig(plot_sensitivity(sens, run.out / "conventions"))}
+    free = [free_oscillation(i) for i in INTEGRATORS_SHOWN]
+    damped = [free_oscillation(i, mu=PlantParams().mu) for i in INTEGRATORS_SHOWN]
+    figures["integrators"] = run.fig(plot_free_oscillation(free, run.out / "integrator_free_oscillation"))
+    roa, figures["roa"] = _roa_figure(run, 60 if opts.quick else 200)
+    rows = paper_comparison(ComparisonInputs(eval_seeds=seeds, sensitivity=sens))
+    return {
+        "rows": rows,
+        "figures": figures,
+        "conventions": sens.to_dict(),
+        "integrators": {
+            "free_oscillation": [r.to_dict() for r in free],
+            "free_oscillation_with_friction": [r.to_dict() for r in damped],
+            "closed_loop_costs": integrator_costs(),
+        },
+        "region_of_attraction": roa,
+    }
+
+
+def _roa_figure(run: _Run, n: int) -> tuple[dict[str, Any], str]:
+    """Regions of attraction (link angle × link velocity) of the published pd-pd and fuzzy-fuzzy."""
+    from .analysis import plot_regions, region_of_attraction
+    from .sensitivity import save_figure
+
+    regions = [region_of_attraction(paper_preset(name), axes=("x1", "x2"), n=n, parallel=False)
+               for name in ("pd-pd", "fuzzy-fuzzy")]
+    fig = plot_regions(regions)
+    name = run.fig(save_figure(fig, run.out / "roa_x1_x2"))
+    summary = {r.controller: {"fraction": r.fraction, "grid": [n, n], "axes": list(r.axes),
+                              "ranges": [[float(v[0]), float(v[-1])] for v in r.values],
+                              "diverged_fraction": float(np.mean(r.diverged))} for r in regions}
+    return summary, name
 
 
 def _study_summary(res: Any) -> dict[str, Any]:
@@ -456,6 +595,34 @@ def _write_tables(run: _Run, results: dict[str, Any]) -> None:
                 all(st[k][n]["theorem1_conditions"].values()),
                 " ".join(f"{c:.6g}" for c in st[k][n]["tf_num"]),
                 " ".join(f"{c:.6g}" for c in st[k][n]["tf_den"])] for k in SETS for n in ("pd-pd", "fuzzy-fuzzy")])
+    run.table("paper_comparison", ["quantity", "paper", "reproduced", "difference", "explanation", "computed_by"],
+              [[r["quantity"], _cell_json(r["paper"]), _cell_json(r["reproduced"]), _cell_json(r["difference"]),
+                r["explanation"], t["computed_by"]]
+               for r, t in zip(results["paper_comparison"], results["paper_comparison_trace"], strict=True)])
+    conv = results["conventions"]
+    names = ("fuzzy-fuzzy", "pd-pd", "fuzzy-pd", "pd-fuzzy")
+    run.table("conventions", ["variant", "group", "description", *(f"J_{n}" for n in names),
+                              "overshoot_fuzzy-fuzzy_pct", "distance", "closest", "reproduces"],
+              [[v["key"], v["group"], v["label"], *(v["costs"][n] for n in names), v["overshoot"]["fuzzy-fuzzy"],
+                v["distance"], v["key"] in conv["closest"], v["reproduces"]] for v in conv["variants"]]
+              + [["printed", "paper", "the paper's table", *(conv["printed"][n] for n in names), "", "", "", ""]])
+    it = results["integrators"]
+    run.table("integrators", ["case", "integrator", "mu", "step_factor", "predicted_rate_per_s",
+                              "period_map_rate_per_s", "measured_rate_per_s", "amplitude_ratio_10s"],
+              [[case, r["integrator"], r["mu"], r["step_factor"], r["predicted_rate"], r["period_rate"],
+                r["measured_rate"], r["amplitude_ratio"]]
+               for case in ("free_oscillation", "free_oscillation_with_friction") for r in it[case]])
+    run.table("integrator_costs", ["controller", "euler", "rk4", "exact"],
+              [[n, *(c[i] for i in ("euler", "rk4", "exact"))] for n, c in it["closed_loop_costs"].items()])
+
+
+def _cell_json(v: Any) -> str:
+    """A table cell holding a number, text or nested list (strict JSON for the latter)."""
+    if isinstance(v, str):
+        return v
+    from .cli import strict_json
+
+    return strict_json(v)
 
 
 def _pair(group: dict[str, Any], flr: str, key: str) -> str:
