@@ -1,4 +1,4 @@
-"""Speed of the analyses the tuners and the report lean on (issue 3).
+"""Speed of the analyses the tuners and the report lean on.
 
 What is timed:
 

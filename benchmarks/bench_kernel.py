@@ -1,4 +1,4 @@
-"""Speed of the compiled simulation kernel (issue 2).
+"""Speed of the compiled simulation kernel.
 
 What is timed (all episodes: fuzzy-fuzzy, paper gains, step reference, 10 s = 2000 Euler
 steps, uniform ±10 rad/s² disturbance redrawn every Euler step, a new seed per episode):
@@ -147,7 +147,7 @@ def time_numpy_loop(oracle, episodes: int) -> tuple[float, float]:
 def numpy_array_episode(oracle, d: np.ndarray) -> float:
     """The same fuzzy-fuzzy episode with NumPy arrays per step (state, membership, rules).
 
-    Written here for timing only, from SPEC.md (the rule tables come from the test
+    Written here for timing only, from docs/method.md (the rule tables come from the test
     oracle): ``x`` is a length-4 array updated by array arithmetic, and each FLR is
     ``outer(mu_e, mu_de)`` against the singleton matrices. Returns the cost J.
     """

@@ -1,4 +1,4 @@
-"""Tuner comparison (issue 5): flexjoint's ``safe-bo`` against the paper's GP-UCB and others.
+"""Tuner comparison: flexjoint's ``safe-bo`` against the paper's GP-UCB and others.
 
 Problems (150 episodes per study, study seeds 0 … N-1):
 

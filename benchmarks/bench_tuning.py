@@ -9,7 +9,7 @@ Run::
 2. The paper tuner (GP-UCB) over 10 seeds: best cost after 25 / 50 / 150 episodes
    (median and range), next to random search.
 3. The ``de`` global reference: differential evolution with a large budget, the best
-   cost the SPEC.md §5 box holds for ``pd-pd``, and its gains.
+   cost the docs/method.md §5 box holds for ``pd-pd``, and its gains.
 4. The whole paper protocol (5 studies × 150 episodes, ``default_workers()`` processes)
    with the paper tuner, then the paper and default tuners' protocols in one pool (what
    ``flexjoint reproduce`` runs).

@@ -1,6 +1,6 @@
 """Quickstart: simulate the paper's fuzzy cascaded PD and cascaded PD controllers.
 
-Runs one 10 s episode of each with the paper's tuned gains (SPEC.md §4.5) and prints
+Runs one 10 s episode of each with the paper's tuned gains (docs/method.md §4.5) and prints
 the cost ``J = Σ |e1(t_n)|`` and the step metrics.
 
     python examples/quickstart.py [--reference step|sine|square]

@@ -1,4 +1,4 @@
-"""Controllers (SPEC.md §4): control laws by hand, gains files and presets."""
+"""Controllers (docs/method.md §4): control laws by hand, gains files and presets."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from flexjoint.errors import ConfigError, FlexjointError, ParameterError
 
 PI = math.pi
 MGL = 1.2756 * 9.8 * 0.4  # 5.000352 N·m
-# Singletons c_j = l + j (u - l) / 4 of the paper's bounds (SPEC.md §4.5), by hand:
+# Singletons c_j = l + j (u - l) / 4 of the paper's bounds (docs/method.md §4.5), by hand:
 FLR1_KP = [15.27, 8.55, 1.83, -4.89, -11.61]
 FLR1_KD = [0.1, -0.732, -1.564, -2.396, -3.228]
 FLR2_KP = [2.997, -1.98725, -6.9715, -11.95575, -16.94]

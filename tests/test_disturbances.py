@@ -1,4 +1,4 @@
-"""Disturbance models (SPEC.md §2) and the kernel's copy of NumPy's default_rng stream."""
+"""Disturbance models (docs/method.md §2) and the kernel's copy of NumPy's default_rng stream."""
 
 from __future__ import annotations
 

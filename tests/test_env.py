@@ -280,7 +280,7 @@ def test_nan_action_terminates() -> None:
 
 
 def test_divergence_matches_kernel() -> None:
-    spec = paper_preset("single-pd")  # diverges in simulation (SPEC.md §4.1)
+    spec = paper_preset("single-pd")  # diverges in simulation (docs/method.md §4.1)
     res = simulate_batch(spec)
     assert res.diverged[0]
     u_max = 2.0**30

@@ -1,4 +1,4 @@
-"""Fuzzy logic regulators (SPEC.md §4.3): memberships, rule weights, outputs."""
+"""Fuzzy logic regulators (docs/method.md §4.3): memberships, rule weights, outputs."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from flexjoint.fuzzy import (
 PI = math.pi
 SETTINGS = settings(max_examples=150, deadline=None)
 
-# Rule tables typed from SPEC.md §4.3.
+# Rule tables typed from docs/method.md §4.3.
 SPEC_KP = [row.split() for row in (
     "NB NB NS NS ZE", "NB NS NS ZE PS", "NS NS ZE PS PS", "NS ZE PS PS PB", "ZE PS PS PB PB")]
 SPEC_KD = [row.split() for row in (

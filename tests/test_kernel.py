@@ -1,8 +1,8 @@
-"""The compiled kernel against an independent plain-Python implementation of SPEC.md.
+"""The compiled kernel against an independent plain-Python implementation of the method (docs/method.md).
 
 The first half of this file is the oracle: the plant (§1), the sampled-data loop (§2),
 the cascaded PD and single PD laws (§4.1, §4.2) and the fuzzy regulators (§4.3, with the
-rule tables typed from SPEC.md) written again from the specification's text, in plain
+rule tables typed from docs/method.md) written again from the method's description, in plain
 Python floats, without importing anything from ``flexjoint``'s formulas. The benchmark
 (``benchmarks/bench_kernel.py``) times this same loop.
 
@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 
 # --------------------------------------------------------------------------------------
-# Independent reference implementation (SPEC.md §1-§4), plain Python.
+# Independent reference implementation (docs/method.md §1-§4), plain Python.
 # --------------------------------------------------------------------------------------
 
 TERM_NAMES = ("NB", "NS", "ZE", "PS", "PB")
 
-# Rule tables typed from SPEC.md §4.3 (rows: e, columns: de).
+# Rule tables typed from docs/method.md §4.3 (rows: e, columns: de).
 SPEC_KP_TABLE = """
 NB NB NS NS ZE
 NB NS NS ZE PS
@@ -86,7 +86,7 @@ def ref_flr(
 
 
 def ref_rhs(x: Sequence[float], u: float, d1: float, d2: float, p: dict) -> list[float]:
-    """SPEC.md §1 dynamics."""
+    """docs/method.md §1 dynamics."""
     x1, x2, x3, x4 = x
     return [
         x2,
@@ -103,7 +103,7 @@ FUZZY2 = ("fuzzy-fuzzy", "pd-fuzzy")
 def ref_control(
     name: str, x: Sequence[float], x1d: float, x1d_dot: float, g: dict, p: dict
 ) -> tuple[float, float, float, float, float, float]:
-    """SPEC.md §4: returns ``(u, x3d, dkp1, dkd1, dkp2, dkd2)``; x3d is NaN for single-pd."""
+    """docs/method.md §4: returns ``(u, x3d, dkp1, dkd1, dkp2, dkd2)``; x3d is NaN for single-pd."""
     x1, x2, x3, x4 = x
     e1 = x1d - x1
     e2 = x1d_dot - x2
@@ -147,7 +147,7 @@ def reference_episode(
     *, dt: float = 0.005, steps_per_control: int = 10, n_control: int = 200,
     limit: float = 1e6,
 ) -> RefResult:
-    """One episode of the sampled-data loop, SPEC.md §2, in plain Python.
+    """One episode of the sampled-data loop, docs/method.md §2, in plain Python.
 
     Cost sample ``|e1(t_n)|`` at every control instant ``t_n = n Tc`` (t = 0 included),
     control from ``x(t_n)``, torque held for ``steps_per_control`` forward-Euler steps,
@@ -257,7 +257,7 @@ def test_kernel_equals_reference_loop(name, reference, disturbance, setup, spec_
                                       perturbed_plant):
     s = SETUPS[setup]
     plant = perturbed_plant if s["perturbed"] else PlantParams()
-    # Gains typed from SPEC.md §4.5 for the oracle; the kernel gets the package preset.
+    # Gains typed from docs/method.md §4.5 for the oracle; the kernel gets the package preset.
     traj = simulate(paper_preset(name), reference=reference, disturbance=disturbance,
                     seed=s["seed"], plant=plant, x0=s["x0"])
     d = numpy_uniform(s["seed"], 2000) if disturbance == "uniform" else None

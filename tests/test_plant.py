@@ -1,4 +1,4 @@
-"""The plant (SPEC.md §1): parameter validation, dynamics, equilibria."""
+"""The plant (docs/method.md §1): parameter validation, dynamics, equilibria."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""References (SPEC.md §3): step, sine, square."""
+"""References (docs/method.md §3): step, sine, square."""
 
 from __future__ import annotations
 

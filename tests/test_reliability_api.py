@@ -1,4 +1,4 @@
-"""Reliability of the Python API (issue 7): bad input, numerical edge cases, properties.
+"""Reliability of the Python API: bad input, numerical edge cases, properties.
 
 * A data-driven corpus of bad input: each case raises a documented exception type
   (:class:`~flexjoint.errors.ParameterError`, :class:`~flexjoint.errors.ConfigError`,
@@ -58,7 +58,7 @@ PD = paper_preset("pd-pd")
 FF = paper_preset("fuzzy-fuzzy")
 PDPD_TOML = "kp1 = 1.0\nkd1 = 2.0\nkp2 = 3.0\nkd2 = 4.0\n"
 FLR_TOML = "[flr1]\nkp = [1.0, -1.0]\nkd = [0.5, -0.5]\n[flr2]\nkp = [2.0, -2.0]\nkd = [0.1, -0.1]\n"
-#: The tuning box of SPEC.md §5 (stage 1 and single PD) and the default FLR-bound box.
+#: The tuning box of docs/method.md §5 (stage 1 and single PD) and the default FLR-bound box.
 KP_BOX, KD_BOX = (0.0, 150.0), (0.0, 30.0)
 FLR_KP_L, FLR_KP_U, FLR_KD_L, FLR_KD_U = (0.1, 20.0), (-20.0, -0.1), (0.1, 5.0), (-5.0, -0.1)
 

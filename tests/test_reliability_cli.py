@@ -1,7 +1,7 @@
-"""Reliability of the command line (issue 7): a data-driven corpus of bad input.
+"""Reliability of the command line: a data-driven corpus of bad input.
 
 Every case runs ``flexjoint.cli.main(argv)`` in a scratch directory (also the working
-directory) and checks the contract of SPEC.md §8 for bad input:
+directory) and checks the contract of docs/method.md §8 for bad input:
 
 * exit status 2;
 * nothing on standard output;

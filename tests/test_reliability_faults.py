@@ -1,4 +1,4 @@
-"""Reliability under faults (issue 7): killed and interrupted studies, concurrency, determinism.
+"""Reliability under faults: killed and interrupted studies, concurrency, determinism.
 
 * SIGKILL a ``flexjoint tune`` process at random moments — chosen by a seeded NumPy
   generator as "after k more committed episodes", watched by polling the study file

@@ -1,4 +1,4 @@
-"""Command-line interface (SPEC.md §8).
+"""Command-line interface (docs/method.md §8).
 
 ``flexjoint simulate | analyze | tune | reproduce``. ``--json`` prints one strict JSON
 object on standard output and nothing else there. Every deliberate error
@@ -22,6 +22,19 @@ from ._validate import path_arg
 from .errors import ConfigError, FlexjointError
 
 __all__ = ["main", "prepare_output_dir", "strict_json"]
+
+#: Where each command's ``--help`` sends the reader: the project's docs (in the source tree).
+DOCS = {
+    "flexjoint": "Method, conventions and command-line contract: docs/method.md; exact simulation "
+                 "conventions and their tests: docs/conventions.md.",
+    "simulate": "Model, time grid, integrators, disturbances and cost: docs/method.md §1–§3 and "
+                "docs/conventions.md; JSON keys: docs/method.md §8.",
+    "analyze": "The analyses and their derivation: docs/method.md §6 and docs/stability.md; JSON keys: "
+               "docs/method.md §8.",
+    "tune": "The paper's tuning protocol: docs/method.md §5; tuners, studies, seeds: docs/tuning.md.",
+    "reproduce": "What the run computes and writes (figures, tables, the paper's printed numbers side by "
+                 "side, sensitivity to conventions, the integrator artefact): docs/method.md §7.",
+}
 
 #: Files ``flexjoint simulate --output DIR`` writes.
 SIMULATE_FILES = ("trajectory.csv", "states.csv", "run.json", "gains.toml", "trajectory.png", "trajectory.svg")
@@ -98,7 +111,8 @@ def _add_simulate(sub: Any) -> None:
     from .kernel import INTEGRATORS
     from .references import REFERENCES
 
-    p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.")
+    p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.",
+                       epilog=DOCS["simulate"])
     p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS)
     p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
@@ -176,7 +190,8 @@ def _add_analyze(sub: Any) -> None:
     from .controllers import CONTROLLERS
 
     p = sub.add_parser("analyze", help="stability analysis",
-                       description="Transfer function, paper Jacobian, true sampled-data loop.")
+                       description="Transfer function, paper Jacobian, true sampled-data loop.",
+                       epilog=DOCS["analyze"])
     p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS)
     p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
@@ -211,7 +226,7 @@ def _add_tune(sub: Any) -> None:
     from .tuning.cli import add_tune_arguments, run_tune
 
     p = sub.add_parser("tune", help="tune a controller (resumable study)",
-                       description="Tune a controller in a persistent, resumable study.")
+                       description="Tune a controller in a persistent, resumable study.", epilog=DOCS["tune"])
     add_tune_arguments(p)
     p.set_defaults(func=run_tune)
 
@@ -220,7 +235,9 @@ def _add_reproduce(sub: Any) -> None:
     from .experiments import add_reproduce_arguments, run_reproduce
 
     p = sub.add_parser("reproduce", help="reproduce every figure and table of the paper",
-                       description="Reproduce the paper's figures and tables, and better tuning.")
+                       description="Reproduce the paper's figures and tables, compare them with the numbers "
+                                   "the paper prints, and show what better tuning achieves.",
+                       epilog=DOCS["reproduce"])
     add_reproduce_arguments(p)
     p.set_defaults(func=run_reproduce)
 
@@ -229,7 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``flexjoint`` argument parser."""
     from . import __version__
 
-    parser = _Parser(prog="flexjoint", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser = _Parser(prog="flexjoint", description="Fuzzy cascaded PD control of under-actuated flexible-joint "
+                     "manipulators: simulate, analyze, tune, reproduce the paper.", epilog=DOCS["flexjoint"])
     parser.add_argument("--version", action="version", version=f"flexjoint {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True

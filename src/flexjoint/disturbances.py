@@ -1,4 +1,4 @@
-"""Disturbance models (SPEC.md §2).
+"""Disturbance models (docs/method.md §2).
 
 ``d1`` acts on the link acceleration, ``d2`` on the motor acceleration, both in rad/s².
 

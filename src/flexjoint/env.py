@@ -5,7 +5,7 @@ compiled per-step API :func:`flexjoint.kernel.integrate` (the very integrator of
 batch simulator), reads the reference with :func:`flexjoint.references.reference_value`
 and the deterministic disturbances with the kernel's own function. Driven by the same
 torques it reproduces :func:`flexjoint.simulate.simulate` state for state, and its
-episode return is ``-J``, the negated cost of SPEC.md §2 (see ``docs/env.md``).
+episode return is ``-J``, the negated cost of docs/method.md §2 (see ``docs/env.md``).
 
 Importing :mod:`flexjoint` calls :func:`register_envs`; so does Gymnasium's
 ``"flexjoint:flexjoint/FlexibleJoint-v0"`` module-prefixed id.
@@ -85,7 +85,7 @@ def _reference_bound(ref: Reference) -> float:
 
 
 class FlexibleJointEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
-    r"""Torque control of the single-link flexible-joint manipulator (SPEC.md §1–§3).
+    r"""Torque control of the single-link flexible-joint manipulator (docs/method.md §1–§3).
 
     ## Description
 
@@ -133,7 +133,7 @@ class FlexibleJointEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
 
     The reward of a step is the tracking error **of the observation the action is
     applied to**, so over the 200 steps of an episode the return is exactly
-    ``-J = -Σ_{n=0}^{199} |e1(t_n)|``, the negated cost of SPEC.md §2 (``t = 0``
+    ``-J = -Σ_{n=0}^{199} |e1(t_n)|``, the negated cost of docs/method.md §2 (``t = 0``
     included), i.e. ``-simulate(...).cost`` for the same torques.
 
     ## Starting state
@@ -182,7 +182,7 @@ class FlexibleJointEnv(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     | ``divergence_penalty`` | extra cost (rad) of the diverging step, >= 0 | 1e4 |
     | ``render_mode`` | ``None`` or ``"rgb_array"`` (400×400 frame, matplotlib) | ``None`` |
 
-    ``reference`` and ``disturbance`` follow SPEC.md §3 and §2
+    ``reference`` and ``disturbance`` follow docs/method.md §3 and §2
     (:class:`~flexjoint.references.Reference`, :class:`~flexjoint.disturbances.Disturbance`;
     ``"uniform"`` is the paper's ±10 rad/s² redrawn every Euler step). Invalid arguments raise
     :class:`~flexjoint.errors.ConfigError` (names, types, keys) or

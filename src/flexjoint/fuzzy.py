@@ -1,4 +1,4 @@
-"""Type-1 Sugeno fuzzy logic regulators (SPEC.md §4.3).
+"""Type-1 Sugeno fuzzy logic regulators (docs/method.md §4.3).
 
 Each regulator reads an error ``e`` (angle, rad) and its rate ``de`` (rad/s) and
 returns the gain adjustments ``(Δkp, Δkd)``.

@@ -1,4 +1,4 @@
-"""Link-angle references (SPEC.md §3).
+"""Link-angle references (docs/method.md §3).
 
 * ``step`` — the paper's "square wave": ``x1d = A`` for ``t < t_switch`` (10 s), else 0.
 * ``sine`` — ``x1d = A sin(ω t + φ)``, ``x1d' = A ω cos(ω t + φ)`` (A = 1, ω = 1 rad/s).

@@ -1,6 +1,6 @@
-"""Stability analysis of the cascaded (fuzzy) PD loop (SPEC.md §6, issue 3).
+"""Stability analysis of the cascaded (fuzzy) PD loop (docs/method.md §6).
 
-Everything is derived from the model: a symbolic copy of SPEC.md §1/§4
+Everything is derived from the model: a symbolic copy of docs/method.md §1/§4
 (:mod:`flexjoint.analysis._symbolic`) is differentiated by SymPy, and every
 result is checked numerically against the compiled plant and control law.
 

@@ -1,6 +1,6 @@
 """The symbolic model (SymPy): the analysis' one source of derivatives.
 
-The plant of SPEC.md §1 and the control laws of §4.1–§4.2 are written here once,
+The plant of docs/method.md §1 and the control laws of §4.1–§4.2 are written here once,
 symbolically. Every Jacobian, transfer function and error-dynamics matrix of
 :mod:`flexjoint.analysis` is obtained from these expressions by SymPy
 differentiation or linear algebra, then turned into NumPy functions with
@@ -98,7 +98,7 @@ class SymbolicModel:
 
 @lru_cache(maxsize=1)
 def symbolic_model() -> SymbolicModel:
-    """Build (once) the symbolic plant and control laws of SPEC.md §1, §4.1, §4.2."""
+    """Build (once) the symbolic plant and control laws of docs/method.md §1, §4.1, §4.2."""
     import sympy as sp
 
     x1, x2, x3, x4 = sp.symbols("x1 x2 x3 x4", real=True)
@@ -108,14 +108,14 @@ def symbolic_model() -> SymbolicModel:
     x1d, x1d_dot, x1e = sp.symbols("x1d x1d_dot x1e", real=True)
     kp1, kd1, kp2, kd2, kp, kd = sp.symbols("kp1 kd1 kp2 kd2 kp kd", real=True)
 
-    # SPEC.md §1
+    # docs/method.md §1
     f = sp.Matrix([
         x2,
         -(m * g * l / il) * sp.cos(x1) - (k / il) * (x1 - x3) + d1,
         x4,
         (k / im) * (x1 - x3) - (mu / im) * x4 + u / im + d2,
     ])
-    # SPEC.md §4.2
+    # docs/method.md §4.2
     e1 = x1d - x1
     e2 = x1d_dot - x2
     u1 = kp1 * e1 + kd1 * e2
@@ -123,7 +123,7 @@ def symbolic_model() -> SymbolicModel:
     e3 = x3d - x3
     e4 = -x4
     u_cascade = kp2 * e3 + kd2 * e4 + u1 * il + m * g * l * sp.cos(x1)
-    # SPEC.md §4.1
+    # docs/method.md §4.1
     u_single = kp * e1 + kd * e2
     return SymbolicModel(
         x=(x1, x2, x3, x4), u=u, d1=d1, d2=d2, params=(g, m, l, il, im, k, mu),

@@ -1,4 +1,4 @@
-"""Fast, vectorized local-stability check for tuners (issue 3 item 7).
+"""Fast, vectorized local-stability check for tuners.
 
 :func:`spectral_radius_batch` returns the spectral radius of the linearized
 one-control-period map ``M = Φ + Γ Kᵀ`` for many gain sets at once;

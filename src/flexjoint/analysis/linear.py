@@ -1,4 +1,4 @@
-"""Linear analyses of the controlled manipulator (SPEC.md §6 items 1–3, issue 3).
+"""Linear analyses of the controlled manipulator (docs/method.md §6 items 1–3).
 
 * :func:`transfer_function` — closed-loop ``X1/X1d`` of the linear nominal model.
 * :func:`paper_jacobian` — the paper's block-triangular error-dynamics Jacobian,
@@ -265,7 +265,7 @@ def transfer_function(spec: ControllerSpec, plant: PlantParams | None = None) ->
 
 @dataclass(frozen=True, eq=False)
 class PaperJacobian:
-    """The paper's Jacobian argument (SPEC.md §6 item 2) and what it misses.
+    """The paper's Jacobian argument (docs/method.md §6 item 2) and what it misses.
 
     Attributes
     ----------
@@ -373,7 +373,7 @@ def paper_jacobian(
     *,
     fuzzy_worst: bool = False,
 ) -> PaperJacobian:
-    """The paper's error-dynamics Jacobian and Theorem 1 (SPEC.md §6 item 2).
+    """The paper's error-dynamics Jacobian and Theorem 1 (docs/method.md §6 item 2).
 
     Parameters
     ----------

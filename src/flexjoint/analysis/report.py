@@ -1,11 +1,11 @@
-"""The stability report: every analysis of issue 3 for one controller (``flexjoint analyze``).
+"""The stability report: every stability analysis of one controller (``flexjoint analyze``).
 
 :func:`analyze` runs the transfer function, the paper's Jacobian argument (with
 and without the FLR worst case), Theorem 1, the true-loop linearization in
 continuous time, the zero-order-hold and Euler sampled-data maps, and the
 frozen-gain FLR corners, and returns a frozen :class:`StabilityReport`.
 :func:`analyze_to_json` gives the command-line contract's JSON object
-(SPEC.md §8).
+(docs/method.md §8).
 """
 
 from __future__ import annotations
@@ -323,7 +323,7 @@ def analyze(
     config: Any = None,
     corners: bool = True,
 ) -> StabilityReport:
-    """Run every stability analysis of issue 3 for one controller.
+    """Run every stability analysis of one controller.
 
     Parameters
     ----------
@@ -417,7 +417,7 @@ def _analyze(
 
 
 def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
-    """The ``flexjoint analyze --json`` object (SPEC.md §8), strict-JSON-safe.
+    """The ``flexjoint analyze --json`` object (docs/method.md §8), strict-JSON-safe.
 
     Keys, exactly: ``tf_num``, ``tf_den`` (highest power first, monic
     denominator), ``poles`` (``[re, im]`` pairs), ``paper_jacobian_eigs``,

@@ -1,4 +1,4 @@
-"""Region of attraction by batch simulation (SPEC.md §6 item 4, issue 3 item 5).
+"""Region of attraction by batch simulation (docs/method.md §6 item 4).
 
 A grid of initial states over two state components (the other two fixed, by
 default at their equilibrium values) is simulated for one episode with the

@@ -1,4 +1,4 @@
-"""Tuning framework (SPEC.md §5): search spaces, objective, ask/tell tuners, studies, pipelines.
+"""Tuning framework (docs/method.md §5): search spaces, objective, ask/tell tuners, studies, pipelines.
 
 * :class:`SearchSpace`, :func:`default_space`, :func:`flr_space` — what is tuned.
 * :class:`Objective` — cost ``J`` of an episode (or the mean of ``R``) with a finite

@@ -1,4 +1,4 @@
-"""``flexjoint tune`` (SPEC.md §8): arguments and runner.
+"""``flexjoint tune`` (docs/method.md §8): arguments and runner.
 
 The main CLI (:mod:`flexjoint.cli`) calls :func:`add_tune_arguments` and
 :func:`run_tune`; ``python -m flexjoint.tuning.cli ARGS`` runs the same command
@@ -202,7 +202,10 @@ class _Parser(argparse.ArgumentParser):
 def main(argv: Sequence[str] | None = None) -> int:
     """Stand-alone ``tune`` command (``python -m flexjoint.tuning.cli``)."""
     try:
-        parser = _Parser(prog="flexjoint tune", description="Tune a controller in a resumable study.")
+        from ..cli import DOCS
+
+        parser = _Parser(prog="flexjoint tune", description="Tune a controller in a resumable study.",
+                         epilog=DOCS["tune"])
         add_tune_arguments(parser)
         return run_tune(parser.parse_args(argv))
     except FlexjointError as exc:

@@ -22,7 +22,7 @@ Every number a study draws comes from its integer study seed ``s`` through
 
 Penalty
 -------
-An episode that diverges (SPEC.md §2) has cost ``+inf``. The tuner is told a finite
+An episode that diverges (docs/method.md §2) has cost ``+inf``. The tuner is told a finite
 value instead, the **penalty** ``P = 50 rad × n_control`` (``1e4`` rad for the default
 200 control steps: a mean link error of 50 rad at every sample, five times the cost of
 leaving the plant uncontrolled, J ≈ 2087 rad). Finite costs above ``P`` are clipped to

@@ -1,4 +1,4 @@
-"""The paper's tuning protocol (SPEC.md §5) as one call.
+"""The paper's tuning protocol (docs/method.md §5) as one call.
 
 ===============  ===============  =====================================================
 study            controller       search space

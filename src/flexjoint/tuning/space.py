@@ -1,11 +1,11 @@
-"""Search spaces (SPEC.md §5): which gains a study tunes, over which box, and which are fixed.
+"""Search spaces (docs/method.md §5): which gains a study tunes, over which box, and which are fixed.
 
 A :class:`SearchSpace` names a controller, the **free** parameters with their bounds
 (``lower < upper``) and the **fixed** parameters with their values. Parameter names are
 :data:`flexjoint.controllers.GAIN_FIELDS` names (``kp1``, ``flr1_kp_l``, …); together the
 free and fixed parameters must be exactly the gains the controller uses.
 
-Defaults (:func:`default_space`), from SPEC.md §5:
+Defaults (:func:`default_space`), from docs/method.md §5:
 
 ===========================  ===================  =========================================
 parameter                    default box          note
@@ -55,7 +55,7 @@ __all__ = [
     "flr_space",
 ]
 
-#: Default box of every parameter (SPEC.md §5).
+#: Default box of every parameter (docs/method.md §5).
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "kp1": (0.0, 150.0),
     "kd1": (0.0, 30.0),
@@ -326,7 +326,7 @@ def default_space(
     fixed: Mapping[str, float] | ControllerSpec | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
 ) -> SearchSpace:
-    """The SPEC.md §5 box of every gain ``controller`` uses.
+    """The docs/method.md §5 box of every gain ``controller`` uses.
 
     Parameters
     ----------
