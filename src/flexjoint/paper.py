@@ -1087,7 +1087,8 @@ def tuning_comparison(
                          f"(final best {stages.get('stage1', {}).get('best_cost', math.nan):.4g} rad in stage 1, "
                          f"{stages.get('stage2', {}).get('best_cost', math.nan):.4g} rad in stage 2, each a single "
                          "episode under the tuning disturbance). 'Within 10 % of its own final best' says "
-                         "nothing about the optimum of the box: see the report's tuning section."),
+                         "nothing about how good that best is: the report's 'What better tuning achieves' "
+                         "compares the tuned gains with flexjoint's tuner."),
             source="flexjoint.paper.episodes_to_within(best_so_far, 0.10)",
         ))
     if tuned_costs is not None:

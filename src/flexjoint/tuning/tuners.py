@@ -30,7 +30,8 @@ Built-in tuners (``--tuner NAME``):
     :class:`flexjoint.tuning._leangp.LeanUCB`, bayes_opt's UCB evaluating one point
     without bayes_opt's and scikit-learn's per-call layers: the acquisition search calls
     it thousands of times per suggestion on one point each. Same operations, bit-identical
-    suggestions, 2.5–4× faster studies (``benchmarks/bench_paper_tuner.py``).
+    suggestions; studies 2.6–4.9× faster than with stock bayes_opt
+    (``benchmarks/bench_paper_tuner.py``).
 ``random``
     Uniform random search: each ask draws every parameter in order from
     ``Generator(PCG64(tuner_seed)).uniform(lower, upper)``.
