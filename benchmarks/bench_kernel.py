@@ -184,7 +184,7 @@ def time_numpy_loop(oracle, episodes: int) -> tuple[float, float]:
 def numpy_array_episode(oracle, d: np.ndarray) -> float:
     """The same fuzzy-fuzzy episode with NumPy arrays per step (state, membership, rules).
 
-    Written here for timing only, from SPEC.md (the rule tables come from the test
+    Written here for timing only, from docs/method.md (the rule tables come from the test
     oracle): ``x`` is a length-4 array updated by array arithmetic, and each FLR is
     ``outer(mu_e, mu_de)`` against the singleton matrices. Returns the cost J.
     """

@@ -1,4 +1,4 @@
-"""Controllers (SPEC.md §4): single PD, cascaded PD and its fuzzy variants.
+"""Controllers (docs/method.md §4): single PD, cascaded PD and its fuzzy variants.
 
 The control laws exist once, as the compiled pure function :func:`control_law`;
 the batch kernel, the Gymnasium-facing per-step API, the analysis and
@@ -262,7 +262,7 @@ class ControllerSpec:
         return cls(name=name, **kwargs)
 
     def to_mapping(self) -> dict[str, Any]:
-        """The TOML layout of SPEC.md §8 (``kp1 … kd2``, ``[flr1]``, ``[flr2]``, ``kp``, ``kd``)."""
+        """The gains-file layout of docs/method.md §8 (``kp1 … kd2``, ``[flr1]``, ``[flr2]``, ``kp``, ``kd``)."""
         out: dict[str, Any] = {}
         for f in ("kp1", "kd1", "kp2", "kd2", "kp", "kd"):
             v = getattr(self, f)
@@ -288,7 +288,7 @@ class ControllerSpec:
 
 
 def paper_preset(name: str = "fuzzy-fuzzy") -> ControllerSpec:
-    """The paper's tuned values (SPEC.md §4.5) for controller ``name``."""
+    """The paper's tuned values (docs/method.md §4.5) for controller ``name``."""
     text = resources.files("flexjoint").joinpath("presets/paper.toml").read_text("utf-8")
     return ControllerSpec.from_mapping(name, tomllib.loads(text), where="preset 'paper'")
 

@@ -5,7 +5,7 @@ compiled per-step API :func:`flexjoint.kernel.integrate` (the very integrator of
 batch simulator), reads the reference with :func:`flexjoint.references.reference_value`
 and the deterministic disturbances with the kernel's own function. Driven by the same
 torques it reproduces :func:`flexjoint.simulate.simulate` state for state, and its
-episode return is ``-J``, the negated cost of ``docs/conventions.md`` (see ``docs/env.md``).
+episode return is ``-J``, the negated cost of docs/method.md §2 (see ``docs/env.md``).
 
 :class:`flexjoint.vector_env.FlexibleJointVectorEnv` steps ``N`` copies in one compiled
 call (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``); it shares the

@@ -1,4 +1,4 @@
-"""The single-link flexible-joint manipulator (SPEC.md §1).
+"""The single-link flexible-joint manipulator (docs/method.md §1).
 
 State ``x = [x1, x2, x3, x4]`` = link angle (rad), link velocity (rad/s), motor
 angle (rad), motor velocity (rad/s). Input ``u`` is the motor torque (N·m);
@@ -132,7 +132,7 @@ def plant_rhs(
     x1: float, x2: float, x3: float, x4: float, u: float, d1: float, d2: float,
     p: NDArray[np.float64],
 ) -> tuple[float, float, float, float]:  # pragma: no cover - compiled
-    """Time derivative of the state (SPEC.md §1), compiled.
+    """Time derivative of the state (docs/method.md §1), compiled.
 
     Parameters
     ----------

@@ -61,7 +61,7 @@ MAX_STEPS = 10**7
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Time grid and integrator (SPEC.md §2).
+    """Time grid and integrator (docs/method.md §2).
 
     Parameters
     ----------
