@@ -1,6 +1,6 @@
 """Command-line interface (SPEC.md §8).
 
-``flexjoint simulate | analyze | tune | reproduce``. ``--json`` prints one strict JSON
+``flexjoint simulate | analyze | tune | reproduce | sweep``. ``--json`` prints one strict JSON
 object on standard output and nothing else there. Every deliberate error
 (:class:`flexjoint.errors.FlexjointError`) and every usage error prints one line
 ``flexjoint: error: …`` on standard error and exits with status 2.
@@ -225,6 +225,15 @@ def _add_reproduce(sub: Any) -> None:
     p.set_defaults(func=run_reproduce)
 
 
+def _add_sweep(sub: Any) -> None:
+    from .sweep import add_sweep_arguments, run_sweep_command
+
+    p = sub.add_parser("sweep", help="grid, random and Monte Carlo sweeps (in-process or on Dask)",
+                       description="Sweep gains and plant parameters over many episodes; one row per episode.")
+    add_sweep_arguments(p)
+    p.set_defaults(func=run_sweep_command)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``flexjoint`` argument parser."""
     from . import __version__
@@ -237,6 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_analyze(sub)
     _add_tune(sub)
     _add_reproduce(sub)
+    _add_sweep(sub)
     return parser
 
 
@@ -255,7 +265,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         # Studies commit every finished episode, so a Ctrl-C while a study is being
         # opened or replayed (outside Study.run's own handler) loses nothing either.
-        hint = "; rerun the same command to resume" if command in ("tune", "reproduce") else ""
+        hint = "; rerun the same command to resume" if command in ("tune", "reproduce", "sweep") else ""
         print(f"flexjoint: interrupted{hint}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # pragma: no cover - e.g. `flexjoint ... | head`

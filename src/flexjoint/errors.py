@@ -10,6 +10,7 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "ExecutionError",
     "FlexjointError",
     "ParameterError",
     "StudyError",
@@ -30,3 +31,7 @@ class ConfigError(FlexjointError, ValueError):
 
 class StudyError(FlexjointError):
     """A tuning study cannot be created, opened or resumed."""
+
+
+class ExecutionError(FlexjointError):
+    """Batch work could not be completed where it was sent (a task failed, workers were lost)."""

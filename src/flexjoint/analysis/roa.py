@@ -3,7 +3,9 @@
 A grid of initial states over two state components (the other two fixed, by
 default at their equilibrium values) is simulated for one episode with the
 reference held at the set point and no disturbance, in the compiled batch kernel
-(:func:`flexjoint.simulate.simulate_batch`). An initial state *converges* when the
+through the execution layer (:func:`flexjoint.execution.run_episodes`: in this
+process by default, or on a Dask cluster with ``scheduler=``; the grid is the same
+whatever runs it). An initial state *converges* when the
 episode does not diverge and the final state lies within ``tol`` of the
 equilibrium in every component (rad and rad/s).
 """
@@ -152,6 +154,8 @@ def region_of_attraction(
     base_state: ArrayLike | None = None,
     config: Any = None,
     parallel: bool = True,
+    scheduler: Any = None,
+    chunk_size: int | None = None,
 ) -> RegionOfAttraction:
     """Which initial states converge to the equilibrium within one episode.
 
@@ -176,14 +180,21 @@ def region_of_attraction(
     config : SimConfig, optional
         Time grid and integrator (default: the paper's Euler, 10 s).
     parallel : bool
-        Use the kernel's threads.
+        Use the kernel's threads (in this process).
+    scheduler : str, Executor or distributed.Client, optional
+        Where the episodes run: ``None`` (this process), ``"local:N"``, a scheduler
+        address ``"tcp://HOST:PORT"`` or an open :class:`flexjoint.execution.Executor`
+        (see :func:`flexjoint.execution.parse_scheduler`).
+    chunk_size : int, optional
+        Episodes per task (default: chosen from measured costs).
 
     Returns
     -------
     RegionOfAttraction
     """
+    from ..execution import run_episodes
     from ..references import Reference
-    from ..simulate import SimConfig, simulate_batch
+    from ..simulate import SimConfig
 
     spec = _spec(spec)
     p = _plant(plant)
@@ -232,10 +243,12 @@ def region_of_attraction(
     x0[:, STATE_NAMES.index(ax0)] = g0.ravel()
     x0[:, STATE_NAMES.index(ax1)] = g1.ravel()
     ref = Reference(kind="step", amplitude=eq.set_point, switch_time=1e12)
-    res = simulate_batch(spec, plant=p, x0=x0, reference=ref, disturbance="none",
-                         config=cfg, parallel=parallel)
-    div = np.asarray(res.diverged, dtype=bool)
-    err = np.max(np.abs(res.final_state - xeq[None, :]), axis=1)
+    res = run_episodes({"x0": x0}, {"controller": spec, "plant": p, "reference": ref, "disturbance": "none",
+                                    "config": cfg},
+                       outputs=("diverged", "final_state"), scheduler=scheduler, chunk_size=chunk_size,
+                       parallel=parallel)
+    div = np.asarray(res["diverged"], dtype=bool)
+    err = np.max(np.abs(res["final_state"] - xeq[None, :]), axis=1)
     err = np.where(div | ~np.isfinite(err), np.inf, err)
     conv = (~div) & (err < tol_f)
     for arr in (v0, v1, xeq, base):

@@ -1,0 +1,466 @@
+"""``flexjoint sweep`` (``flexjoint.sweep``): definitions, files, resume, targets, faults.
+
+Independent computations: every checked row is recomputed with ``simulate()`` (one
+episode, its own Trajectory metrics) from gains and plants the test builds itself; random
+points and randomized plants are re-drawn here with NumPy from the documented recipe; the
+stability boundary is checked against per-point ``spectral_radius_batch`` calls. Files from
+different targets (in-process, ``local:2``, an external scheduler with two ``dask worker``
+processes on 127.0.0.1) are compared byte for byte.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from flexjoint import PlantParams, paper_preset, simulate
+from flexjoint.analysis import spectral_radius_batch
+from flexjoint.cli import build_parser, main
+from flexjoint.errors import ConfigError
+from flexjoint.simulate import SimConfig
+from flexjoint.sweep import (
+    PARAMETERS,
+    RANDOMIZED,
+    GridAxis,
+    SweepDefinition,
+    load_sweep,
+    plot_sweep,
+    randomize_plants,
+    run_sweep,
+    stability_grid,
+)
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+FAST = ["--duration", "2", "--no-progress"]
+HANG_GUARD_S = 300.0
+
+
+def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    rc = main(["sweep", *args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _env(**extra: str) -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(SRC), **extra}
+
+
+def _episode(spec: Any, table: dict[str, Any], i: int, plant: PlantParams | None = None,
+             **kw: Any) -> None:
+    """Row ``i`` of a sweep table equals one ``simulate()`` episode."""
+    traj = simulate(spec, plant=plant, seed=int(table["seed"][i]), config=SimConfig(duration=2.0), **kw)
+    assert bool(table["diverged"][i]) == traj.diverged
+    assert table["cost"][i] == traj.cost
+    assert table["peak_torque"][i] == traj.metrics.peak_torque
+
+
+# ------------------------------------------------------------------ what a sweep runs
+def test_grid_rows_are_simulate_episodes_in_c_order(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "g.parquet"
+    rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=20:150:4", "--grid", "kd1=2:30:3",
+                       "--output", str(out), *FAST], capsys)
+    assert rc == 0, err
+    t = load_sweep(out)
+    assert list(t) == ["kp1", "kd1", "seed", "cost", "diverged", "peak_torque"]
+    assert np.array_equal(t["kp1"], np.repeat(np.linspace(20, 150, 4), 3))  # the last --grid varies fastest
+    assert np.array_equal(t["kd1"], np.tile(np.linspace(2, 30, 3), 4))
+    assert np.array_equal(t["seed"], np.zeros(12, dtype=np.int64))
+    assert t["diverged"].any() and not t["diverged"].all()
+    base = paper_preset("pd-pd")
+    for i in range(12):
+        _episode(base.with_flat(kp1=t["kp1"][i], kd1=t["kd1"][i]), t, i)
+
+
+def test_fixed_and_plant_and_flr_parameters(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "f.csv"
+    rc, _, err = _cli(["--grid", "flr1_kp_l=0:20:3", "--grid", "I_m=0.2:0.4:2", "--fixed", "kd2=7.5",
+                       "--fixed", "m=1.5", "--disturbance", "uniform", "--seed", "4",
+                       "--output", str(out), *FAST], capsys)
+    assert rc == 0, err
+    t = load_sweep(out)
+    assert list(t) == ["flr1_kp_l", "I_m", "kd2", "m", "seed", "cost", "diverged", "peak_torque"]
+    assert np.all(t["kd2"] == 7.5) and np.all(t["m"] == 1.5) and np.all(t["seed"] == 4)
+    base = paper_preset("fuzzy-fuzzy")
+    for i in range(6):
+        spec = base.with_flat(flr1_kp_l=t["flr1_kp_l"][i], kd2=7.5)
+        _episode(spec, t, i, plant=PlantParams(m=1.5, I_m=t["I_m"][i]), disturbance="uniform")
+
+
+def test_random_points_are_the_documented_draw(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.parquet"
+    rc, _, err = _cli(["--controller", "pd-pd", "--random", "7", "--bounds", "kp1=40:120",
+                       "--bounds", "kd1=5:15", "--seed", "11", "--output", str(out), *FAST], capsys)
+    assert rc == 0, err
+    t = load_sweep(out)
+    draw = np.random.default_rng([11, 0x73776565]).uniform([40.0, 5.0], [120.0, 15.0], size=(7, 2))
+    assert np.array_equal(np.column_stack([t["kp1"], t["kd1"]]), draw)
+    for i in (0, 6):
+        _episode(paper_preset("pd-pd").with_flat(kp1=t["kp1"][i], kd1=t["kd1"][i]), t, i)
+
+
+def _drawn_plant(seed: int, pct: float, nominal: PlantParams) -> PlantParams:
+    """The documented draw, written again: SeedSequence(seed, spawn_key=(2,)), uniform(-1, 1, 6)."""
+    u = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,))).uniform(-1.0, 1.0, 6)
+    values = nominal.to_dict()
+    for k, name in enumerate(("m", "l", "I_l", "I_m", "k", "mu")):
+        values[name] = values[name] * (1.0 + (pct / 100.0) * u[k])
+    return PlantParams(**values)
+
+
+def test_randomized_plants_and_samples(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "mc.parquet"
+    rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=50:80:2", "--randomize", "20", "--samples", "3",
+                       "--seed", "5", "--output", str(out), *FAST], capsys)
+    assert rc == 0, err
+    t = load_sweep(out)
+    assert np.array_equal(t["seed"], np.tile([5, 6, 7], 2))  # sample j has seed SEED + j, at every point
+    assert np.array_equal(t["kp1"], np.repeat([50.0, 80.0], 3))
+    assert len(set(t["cost"][:3].tolist())) == 3  # three different plants
+    for i in range(6):
+        plant = _drawn_plant(int(t["seed"][i]), 20.0, PlantParams())
+        _episode(paper_preset("pd-pd").with_flat(kp1=t["kp1"][i]), t, i, plant=plant)
+
+
+def test_randomize_plants_keeps_g_and_stays_in_the_band() -> None:
+    nominal = np.tile(PlantParams(mu=0.0).to_array(), (500, 1))
+    out = randomize_plants(nominal, np.arange(500), 30.0)
+    ratio = out / np.where(nominal == 0, 1.0, nominal)
+    assert np.all(out[:, 0] == nominal[:, 0])  # g
+    assert np.all(out[:, 6] == 0.0)  # mu = 0 stays 0
+    cols = [1, 2, 3, 4, 5]
+    assert np.all(np.abs(ratio[:, cols] - 1.0) <= 0.3)
+    assert np.all(np.abs(ratio[:, cols] - 1.0).max(axis=0) > 0.29)  # the band is used
+    assert RANDOMIZED == ("m", "l", "I_l", "I_m", "k", "mu")
+
+
+def test_stability_boundary_is_the_fast_check_at_each_point() -> None:
+    d = SweepDefinition(controller="pd-pd", grid=(GridAxis("kp1", 20.0, 150.0, 5), GridAxis("kd2", 2.0, 12.0, 4)),
+                        fixed=(("k", 90.0),))
+    res = run_sweep(d)
+    rho = stability_grid(res)
+    plant = PlantParams(k=90.0)
+    for i, kp1 in enumerate(np.linspace(20, 150, 5)):
+        for j, kd2 in enumerate(np.linspace(2, 12, 4)):
+            g = paper_preset("pd-pd").with_flat(kp1=kp1, kd2=kd2).to_array()
+            assert rho[i, j] == spectral_radius_batch("pd-pd", g, plant=plant)[0]
+    assert (rho < 1).any() and (rho >= 1).any()
+
+
+def test_figure_does_not_touch_the_backend(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import matplotlib
+
+    before = matplotlib.get_backend()
+    fig_path = tmp_path / "map.png"
+    rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=20:150:6", "--grid", "kd1=2:30:5",
+                         "--output", str(tmp_path / "m.parquet"), "--figure", str(fig_path), *FAST], capsys)
+    assert rc == 0, err
+    assert fig_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert matplotlib.get_backend() == before
+    assert not list(tmp_path.glob(".*tmp*"))
+    one_d = run_sweep(SweepDefinition(controller="pd-pd", grid=(GridAxis("kp1", 20.0, 150.0, 3),)))
+    with pytest.raises(ConfigError, match="2-D grid"):
+        plot_sweep(one_d)
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--grid", "kq1=0:1:3"], "unknown parameter 'kq1'"),
+    (["--controller", "pd-pd", "--grid", "flr1_kp_l=0:1:3"], "does not use flr1_kp_l"),
+    (["--grid", "kp1=0:1"], "NAME=START:STOP:COUNT"),
+    (["--grid", "kp1=0:1:x"], "COUNT"),
+    (["--grid", "kp1=0:1:0"], "COUNT"),
+    (["--grid", "kp1=0:1:1"], "COUNT 1 needs START = STOP"),
+    (["--grid", "kp1=0:nan:3"], "finite"),
+    (["--grid", "kp1=0:1:3", "--fixed", "kp1=2"], "given twice"),
+    (["--grid", "m=-1:1:3"], "m must be positive"),
+    (["--fixed", "mu=-0.1"], "mu must be >= 0"),
+    (["--random", "5"], "needs --bounds"),
+    (["--bounds", "kp1=1:2"], "add --random"),
+    (["--random", "5", "--bounds", "kp1=2:1"], "LO < HI"),
+    (["--random", "5", "--bounds", "kp1=1:2", "--grid", "kd1=1:2:2"], "either --grid or --random"),
+    (["--samples", "3"], "changes nothing"),
+    (["--randomize", "100"], "randomize"),
+    (["--seed", "-1"], "seed"),
+    (["--chunk-size", "0"], "chunk-size"),
+    (["--format", "csv", "--output-suffix", ".parquet"], "does not match"),
+    (["--output-suffix", ".txt"], "cannot tell the format"),
+    (["--grid", "kp1=1:2:2", "--figure", "f.png"], "2-D grid"),
+    (["--scheduler", "local:0"], "local:N"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
+                                      needle: str) -> None:
+    suffix = ".parquet"
+    if "--output-suffix" in args:
+        i = args.index("--output-suffix")
+        suffix = args[i + 1]
+        args = args[:i] + args[i + 2:]
+    args = [a if a != "f.png" else str(tmp_path / "f.png") for a in args]
+    rc, _, err = _cli([*args, "--output", str(tmp_path / f"o{suffix}"), *FAST], capsys)
+    assert rc == 2
+    assert err.startswith("flexjoint: error: ") and err.count("\n") == 1, err
+    assert needle in err
+    assert not list(tmp_path.iterdir())  # nothing written, no journal left
+
+
+def test_options_mirror_simulate() -> None:
+    """Every simulation option of ``simulate`` exists on ``sweep`` with the same default and choices."""
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    sim = {a.dest: a for a in sub.choices["simulate"]._actions}
+    swp = {a.dest: a for a in sub.choices["sweep"]._actions}
+    for dest, action in sim.items():
+        if dest in ("help", "output", "json"):
+            continue
+        assert dest in swp, dest
+        assert swp[dest].default == action.default, dest
+        assert swp[dest].choices == action.choices, dest
+    assert set(PARAMETERS) >= {"kp1", "kd1", "kp2", "kd2", "flr2_kd_u", "kp", "kd", "g", "mu"}
+
+
+# ------------------------------------------------------------------ files
+def test_output_files_are_atomic_and_never_clobbered(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--controller", "pd-pd", "--grid", "kp1=40:90:5", "--disturbance", "uniform", *FAST]
+    pq_path, csv_path = tmp_path / "s.parquet", tmp_path / "s.csv"
+    assert _cli([*args, "--output", str(pq_path)], capsys)[0] == 0
+    assert _cli([*args, "--output", str(csv_path), "--chunk-size", "2"], capsys)[0] == 0
+    a, b = load_sweep(pq_path), load_sweep(csv_path)
+    assert list(a) == list(b)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(pq_path).metadata
+    assert b"flexjoint.sweep" in meta
+    # the same finished sweep: nothing to do
+    rc, out, _ = _cli([*args, "--output", str(pq_path)], capsys)
+    assert rc == 0 and "already complete" in out
+    # another sweep onto it, or any other existing file: refused without --overwrite
+    other = tmp_path / "notes.csv"
+    other.write_text("precious\n")
+    for target in (pq_path, other):
+        rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=40:90:6", *FAST, "--output", str(target)], capsys)
+        assert rc == 2 and "--overwrite" in err
+    assert other.read_text() == "precious\n"
+    # a link is replaced, not written through
+    outside = tmp_path / "outside.csv"
+    outside.write_text("keep\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(outside)
+    assert _cli([*args, "--output", str(link), "--overwrite"], capsys)[0] == 0
+    assert outside.read_text() == "keep\n" and not link.is_symlink()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.csv", "notes.csv", "outside.csv", "s.csv", "s.parquet"]
+
+
+def test_resume_after_an_interrupt_keeps_every_episode_once(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    import flexjoint.sweep as sweep_mod
+
+    args = ["--controller", "pd-pd", "--grid", "kp1=20:150:9", "--grid", "kd1=2:30:5", "--chunk-size", "4",
+            "--disturbance", "uniform", *FAST]
+    clean = tmp_path / "clean.parquet"
+    assert _cli([*args, "--output", str(clean)], capsys)[0] == 0
+    out = tmp_path / "cut.parquet"
+    real_add = sweep_mod._Journal.add
+    calls = {"n": 0}
+
+    def add_then_interrupt(self: Any, start: int, stop: int, outputs: Any) -> None:
+        real_add(self, start, stop, outputs)
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(sweep_mod._Journal, "add", add_then_interrupt)
+    rc, _, err = _cli([*args, "--output", str(out)], capsys)
+    assert rc == 130 and "rerun the same command to resume" in err
+    assert not out.exists()
+    journal = tmp_path / "cut.parquet.journal"
+    assert len(list(journal.glob("chunk-*.npz"))) == 3
+    # another sweep cannot take over the journal …
+    rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=20:150:3", *FAST, "--output", str(out)], capsys)
+    assert rc == 2 and "unfinished sweep with other settings" in err
+    monkeypatch.setattr(sweep_mod._Journal, "add", real_add)
+    # … the same command resumes it
+    rc, text, err = _cli([*args, "--output", str(out), "--json"], capsys)
+    assert rc == 0, err
+    assert '"resumed_episodes": 12' in text
+    assert out.read_bytes() == clean.read_bytes()
+    assert not journal.exists()
+
+
+def _wait_for(cond: Any, proc: subprocess.Popen[bytes]) -> None:
+    t0 = time.monotonic()
+    while not cond():
+        if proc.poll() is not None:
+            raise AssertionError(f"process ended early: {proc.stderr.read().decode() if proc.stderr else ''}")
+        if time.monotonic() - t0 > HANG_GUARD_S:
+            raise AssertionError("timed out")
+        time.sleep(0.01)
+
+
+def _chunks(journal: Path) -> int:
+    return len(list(journal.glob("chunk-*.npz"))) if journal.is_dir() else 0
+
+
+@pytest.mark.slow
+def test_sigkill_then_rerun_gives_the_clean_file(tmp_path: Path) -> None:
+    args = [sys.executable, "-m", "flexjoint", "sweep", "--controller", "fuzzy-fuzzy", "--grid", "kp1=20:150:40",
+            "--grid", "kd1=2:30:25", "--chunk-size", "10", "--disturbance", "uniform", *FAST]
+    out = tmp_path / "k.csv"
+    proc = subprocess.Popen([*args, "--output", str(out)], env=_env(), stderr=subprocess.PIPE)
+    try:
+        _wait_for(lambda: _chunks(tmp_path / "k.csv.journal") >= 3, proc)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert not out.exists()
+    subprocess.run([*args, "--output", str(out)], env=_env(), check=True, timeout=HANG_GUARD_S)
+    subprocess.run([*args, "--output", str(tmp_path / "clean.csv"), "--chunk-size", "333"], env=_env(),
+                   check=True, timeout=HANG_GUARD_S)
+    assert out.read_bytes() == (tmp_path / "clean.csv").read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clean.csv", "k.csv"]
+
+
+# ------------------------------------------------------------------ targets
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_unreachable_scheduler_exits_2_naming_the_address(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=20:150:3", "--scheduler", address,
+                       "--output", str(tmp_path / "x.parquet"), *FAST], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1 and address in err and "dask scheduler" in err
+    assert not list(tmp_path.iterdir())
+
+
+SWEEP = ["--controller", "fuzzy-fuzzy", "--grid", "kp1=20:150:12", "--grid", "kd2=2:12:5",
+         "--randomize", "10", "--samples", "2", "--disturbance", "uniform", *FAST]
+
+
+@pytest.fixture(scope="module")
+def in_process_file(tmp_path_factory: pytest.TempPathFactory) -> bytes:
+    out = tmp_path_factory.mktemp("ref") / "ref.parquet"
+    assert main(["sweep", *SWEEP, "--output", str(out)]) == 0
+    return out.read_bytes()
+
+
+def test_local_cluster_file_is_byte_identical(tmp_path: Path, in_process_file: bytes,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
+    out = tmp_path / "local.parquet"
+    rc, _, err = _cli([*SWEEP, "--scheduler", "local:2", "--output", str(out)], capsys)
+    assert rc == 0, err
+    assert out.read_bytes() == in_process_file
+
+
+@contextlib.contextmanager
+def dask_cluster(tmp: Path, workers: int, pythonpath: Path = SRC) -> Iterator[str]:
+    """``dask scheduler`` and ``workers`` × ``dask worker`` on 127.0.0.1, torn down at exit."""
+    from distributed import Client
+
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    dask_cli = str(Path(sys.executable).with_name("dask"))
+    env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    procs = [subprocess.Popen([dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], env=env, cwd=tmp, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        for i in range(workers):
+            procs.append(subprocess.Popen([dask_cli, "worker", address, "--nthreads", "1", "--nworkers", "1",
+                                           "--no-dashboard", "--name", f"w{i}", "--host", "127.0.0.1"],
+                                          env=env, cwd=tmp, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with Client(address, timeout=120, set_as_default=False) as client:
+            client.wait_for_workers(workers, timeout=HANG_GUARD_S)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.mark.slow
+def test_external_scheduler_file_is_byte_identical(tmp_path: Path, in_process_file: bytes,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
+    with dask_cluster(tmp_path, 2) as address:
+        out = tmp_path / "ext.parquet"
+        rc, _, err = _cli([*SWEEP, "--scheduler", address, "--output", str(out), "--chunk-size", "5"], capsys)
+        assert rc == 0, err
+        assert out.read_bytes() == in_process_file
+
+
+@pytest.mark.slow
+def test_a_worker_running_another_flexjoint_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
+    other = tmp_path / "other"
+    shutil.copytree(SRC / "flexjoint", other / "flexjoint", ignore=shutil.ignore_patterns("__pycache__"))
+    init = other / "flexjoint" / "__init__.py"
+    init.write_text(init.read_text().replace('__version__ = "', '__version__ = "0.0.0+other'), encoding="utf-8")
+    with dask_cluster(tmp_path, 1, pythonpath=other) as address:
+        rc, _, err = _cli([*SWEEP, "--scheduler", address, "--output", str(tmp_path / "x.parquet")], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    assert "runs flexjoint 0.0.0+other" in err and "install the same flexjoint" in err
+
+
+@pytest.mark.slow
+def test_ctrl_c_shuts_the_cluster_down_and_leaves_nothing_half_written(tmp_path: Path) -> None:
+    psutil = pytest.importorskip("psutil")
+    pytest.importorskip("distributed")
+    out = tmp_path / "c.parquet"
+    sweep = [sys.executable, "-m", "flexjoint", "sweep", "--controller", "fuzzy-fuzzy", "--grid", "kp1=20:150:60",
+             "--grid", "kd1=2:30:50", "--chunk-size", "20", "--disturbance", "uniform", *FAST]
+    args = [*sweep, "--scheduler", "local:2", "--output", str(out)]
+    proc = subprocess.Popen(args, env=_env(), stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        _wait_for(lambda: _chunks(tmp_path / "c.parquet.journal") >= 2, proc)
+        group = [psutil.Process(pid) for pid in psutil.pids() if _session(pid) == proc.pid and pid != proc.pid]
+        assert group  # the worker processes of the cluster it started
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        rc = proc.wait(HANG_GUARD_S)
+        err = proc.stderr.read().decode() if proc.stderr else ""
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert rc == 130
+    assert err.strip().splitlines()[-1] == "flexjoint: interrupted; rerun the same command to resume"
+    assert "Traceback" not in err
+    _, alive = psutil.wait_procs(group, timeout=60)
+    assert not alive
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.parquet.journal"]
+    for f in (tmp_path / "c.parquet.journal").glob("chunk-*.npz"):
+        with np.load(f) as data:
+            assert set(data.files) == {"cost", "diverged", "peak_torque"}
+    subprocess.run(args, env=_env(), check=True, timeout=HANG_GUARD_S)
+    clean = tmp_path / "clean.parquet"
+    subprocess.run([*sweep, "--output", str(clean)], env=_env(), check=True, timeout=HANG_GUARD_S)
+    assert out.read_bytes() == clean.read_bytes()
+
+
+def _session(pid: int) -> int | None:
+    try:
+        return os.getsid(pid)
+    except OSError:
+        return None
