@@ -22,8 +22,17 @@ Run::
     PYTHONPATH=src python benchmarks/bench_tuners.py                  # everything (long: the paper tuner)
     PYTHONPATH=src python benchmarks/bench_tuners.py --seeds 3 --tuners safe-bo,paper --problems pd-pd
     PYTHONPATH=src python benchmarks/bench_tuners.py --quick           # smoke run
+    PYTHONPATH=src python benchmarks/bench_tuners.py --scheduler local:2   # studies as Dask tasks
+    PYTHONPATH=src python benchmarks/bench_tuners.py --scheduler tcp://HOST:8786 --studies /shared/studies
 
 Writes ``benchmarks/results/tuners.json`` and ``benchmarks/results/tuners_curves.png``.
+
+With ``--scheduler`` (``flexjoint.execution``: ``in-process``, ``local:N`` or a Dask
+scheduler address) every study and every DE reference is one task. Each study is written
+to its own SQLite file under ``--studies DIR`` (default ``OUTPUT/studies``; on several
+machines give a directory every worker can reach), so no two tasks write one file, and a
+task rerun after its worker died resumes its study from that file (same result, see
+docs/tuning.md). Only this process writes ``tuners.json``, as the results arrive.
 """
 
 from __future__ import annotations
@@ -79,8 +88,8 @@ def de_reference(space, dist: str, restarts: int, maxiter: int) -> dict:
     return best
 
 
-def run_study(space, tuner: str, seed: int, dist: str, budget: int) -> dict:
-    with Study(None, space, tuner=tuner, seed=seed, budget=budget, disturbance=dist) as st:
+def run_study(space, tuner: str, seed: int, dist: str, budget: int, path: str | None = None) -> dict:
+    with Study(path, space, tuner=tuner, seed=seed, budget=budget, disturbance=dist) as st:
         res = st.run(progress=False)
     bsf = np.asarray(res.best_so_far, dtype=float)
     final = float(res.best_cost)
@@ -92,6 +101,68 @@ def run_study(space, tuner: str, seed: int, dist: str, budget: int) -> dict:
         "unstable": int(res.unstable_episodes), "tuner_s": float(res.tuner_time_s),
         "sim_s": float(res.sim_time_s), "best_params": res.best_params,
     }
+
+
+def study_task(problem: str, tuner: str, seed: int, dist: str, budget: int, path: str) -> dict:
+    """One study as a task (runs where the scheduler puts it; writes only ``path``)."""
+    return run_study(space_for(problem), tuner, seed, dist, budget, path)
+
+
+def de_task(problem: str, dist: str, restarts: int, maxiter: int) -> dict:
+    """One DE reference as a task."""
+    return de_reference(space_for(problem), dist, restarts, maxiter)
+
+
+def run_on_scheduler(args, data: dict, path: Path) -> None:
+    """Every missing DE reference and study as one task of ``args.scheduler``; results into ``data``."""
+    from functools import partial
+
+    import cloudpickle
+
+    from flexjoint.execution import Executor
+
+    # Workers need not import this script: its functions travel by value.
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    studies = Path(args.studies) if args.studies else Path(args.output) / "studies"
+    studies.mkdir(parents=True, exist_ok=True)
+    calls, what = [], []
+    for problem in args.problems.split(","):
+        for dist in args.disturbances.split(","):
+            key = f"{problem}/{dist}"
+            entry = data.setdefault(key, {"runs": {}})
+            if "de" not in entry:
+                restarts, maxiter = (1, 40) if args.quick else ((3, 400) if dist == "none" else (2, 150))
+                calls.append(partial(de_task, problem, dist, restarts, maxiter))
+                what.append((key, "de", None))
+            for tuner in args.tuners.split(","):
+                n = args.paper_seeds if (tuner == "paper" and args.paper_seeds) else args.seeds
+                have = {r["seed"] for r in entry["runs"].setdefault(tuner, [])}
+                wanted = range(n) if args.only_seeds is None else sorted(
+                    {int(x) for x in args.only_seeds.split(",")} & set(range(n)))
+                for seed in wanted:
+                    if seed not in have:
+                        db = studies / f"{problem}_{dist}_{tuner}_seed{seed}.db"
+                        calls.append(partial(study_task, problem, tuner, seed, dist, args.budget, str(db)))
+                        what.append((key, tuner, seed))
+    with Executor(args.scheduler) as ex:
+        print(f"{len(calls)} tasks on {ex} ({ex.slots} slots); studies in {studies}", flush=True)
+        for i, result in ex.iter_tasks(calls):
+            key, tuner, seed = what[i]
+            entry = data[key]
+            if tuner == "de":
+                entry["de"] = result
+                print(f"{key}: DE reference {result['cost']:.5g} ({result['wall_s']:.0f} s)", flush=True)
+            else:
+                runs = entry["runs"][tuner]
+                runs.append(result)
+                runs.sort(key=lambda r: r["seed"])
+                print(f"{key} {tuner:8s} seed {seed}: final {result['final']:.5g}, unstable "
+                      f"{result['unstable']}, tuner {result['tuner_s']:.2f} s", flush=True)
+            path.write_text(json.dumps(data, indent=1))
+    for entry in data.values():
+        if "de" in entry:
+            entry["summary"] = {t: summarize(r, entry["de"]["cost"]) for t, r in entry["runs"].items() if r}
+    path.write_text(json.dumps(data, indent=1))
 
 
 def summarize(runs: list[dict], ref: float, checkpoints=(25, 50, 150)) -> dict:
@@ -123,6 +194,10 @@ def main(argv: list[str] | None = None) -> int:
                          "problem over two processes with separate --output and --merge")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--output", default=str(OUT))
+    ap.add_argument("--scheduler", default=None, metavar="in-process|local:N|ADDRESS",
+                    help="run every study and DE reference as a task there (flexjoint.execution)")
+    ap.add_argument("--studies", default=None, metavar="DIR",
+                    help="with --scheduler: one SQLite file per study here (default OUTPUT/studies)")
     ap.add_argument("--merge", action="append", default=[], metavar="JSON",
                     help="also take the studies of another run's tuners.json: the union per "
                          "problem, tuner and seed (then only report)")
@@ -140,6 +215,11 @@ def main(argv: list[str] | None = None) -> int:
         for entry in data.values():
             entry["summary"] = {t: summarize(r, entry["de"]["cost"]) for t, r in entry["runs"].items() if r}
         path.write_text(json.dumps(data, indent=1))
+        print_table(data)
+        plot(data, out / "tuners_curves.png")
+        return 0
+    if args.scheduler is not None:
+        run_on_scheduler(args, data, path)
         print_table(data)
         plot(data, out / "tuners_curves.png")
         return 0
