@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+pytest.importorskip("pyarrow")  # Parquet output: flexjoint[sweep]
+
 from flexjoint import PlantParams, paper_preset, simulate
 from flexjoint.analysis import spectral_radius_batch
 from flexjoint.cli import build_parser, main

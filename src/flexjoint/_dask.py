@@ -19,7 +19,7 @@ import dask
 from distributed import Client, LocalCluster, as_completed
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from .errors import ConfigError
+from .errors import ConfigError, ExecutionError, FlexjointError
 from .execution import (
     Chunk,
     ChunkTask,
@@ -85,11 +85,17 @@ class Backend:
         if kind == "local":
             # Compile here first (or load from the cache): the workers then only read the cache.
             warm_up()
-            self.cluster = LocalCluster(
-                n_workers=self.target.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR,
-            )
-            self.client = Client(self.cluster, set_as_default=False, timeout=self.connect_timeout)
+            try:
+                self.cluster = LocalCluster(
+                    n_workers=self.target.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                    scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR,
+                )
+                self.client = Client(self.cluster, set_as_default=False, timeout=self.connect_timeout)
+            except Exception as exc:  # e.g. no port, no memory, processes cannot start
+                raise ExecutionError(
+                    f"could not start a local Dask cluster of {self.target.workers} workers: "
+                    f"{type(exc).__name__}: {exc}"
+                ) from None
         elif kind == "address":
             try:
                 self.client = Client(self.target.address, timeout=self.connect_timeout, set_as_default=False)
@@ -109,7 +115,15 @@ class Backend:
                 f"no Dask worker joined the scheduler at {self.address} within {self.worker_timeout:g} s; "
                 f"start workers with 'dask worker {self.address}'"
             ) from None
-        self.client.register_plugin(WorkerSetup(signature, ignore_sigint=kind == "local"), name=PLUGIN_NAME)
+        try:
+            self.client.register_plugin(WorkerSetup(signature, ignore_sigint=kind == "local"), name=PLUGIN_NAME)
+        except FlexjointError:
+            raise
+        except Exception as exc:  # e.g. a worker without flexjoint cannot load the plugin
+            raise ConfigError(
+                f"setting up the Dask workers of {self.address} failed ({type(exc).__name__}: {exc}); "
+                "install the same flexjoint as the client's on every worker"
+            ) from None
 
     def slots(self) -> int:
         return max(1, sum(self.client.nthreads().values()))

@@ -679,8 +679,8 @@ class ChunkStream:
     """Chunks of a run, in the order they finish (from :meth:`Executor.stream`).
 
     Iterate to get each :class:`Chunk` once. :attr:`sizing` is set once the chunk size is
-    known (after the probe chunks). Closing the stream (or leaving the loop) cancels the
-    chunks not yet finished.
+    known (after the probe chunks). :meth:`close` (or leaving a ``with`` block) cancels
+    the chunks not yet finished.
     """
 
     def __init__(self, executor: Executor, source: EpisodeSource, shared: dict[str, Any],
@@ -699,6 +699,12 @@ class ChunkStream:
 
     def __iter__(self) -> ChunkStream:
         return self
+
+    def __enter__(self) -> ChunkStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def __next__(self) -> Chunk:
         return next(self._gen)
