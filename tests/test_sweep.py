@@ -292,10 +292,13 @@ def test_resume_after_an_interrupt_keeps_every_episode_once(tmp_path: Path, caps
     rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=20:150:3", *FAST, "--output", str(out)], capsys)
     assert rc == 2 and "unfinished sweep with other settings" in err
     monkeypatch.setattr(sweep_mod._Journal, "add", real_add)
+    # a damaged chunk file (a disk error, a copy cut short) is dropped and its episodes rerun
+    damaged = sorted(journal.glob("chunk-*.npz"))[1]
+    damaged.write_bytes(damaged.read_bytes()[:50])
     # … the same command resumes it
     rc, text, err = _cli([*args, "--output", str(out), "--json"], capsys)
     assert rc == 0, err
-    assert '"resumed_episodes": 12' in text
+    assert '"resumed_episodes": 8' in text
     assert out.read_bytes() == clean.read_bytes()
     assert not journal.exists()
 

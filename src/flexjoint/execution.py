@@ -396,10 +396,9 @@ def _check_shared(shared: Mapping[str, Any] | None, source: EpisodeSource) -> di
             raise ConfigError(
                 f"shared input {key!r} is not a simulate_batch argument; choose from {', '.join(sorted(allowed))}"
             )
-    if isinstance(source, ArraySource):
-        both = sorted(set(out) & set(source.slice(0, 0)))
-        if both:
-            raise ConfigError(f"input(s) {', '.join(both)} given both per episode and shared; give each once")
+    both = sorted(set(out) & set(source.slice(0, min(1, len(source)))))
+    if both:
+        raise ConfigError(f"input(s) {', '.join(both)} given both per episode and shared; give each once")
     return out
 
 

@@ -81,10 +81,10 @@ __all__ = [
     "stability_grid",
 ]
 
-#: Columns after the parameter columns, in order.
-RESULT_COLUMNS: tuple[str, ...] = ("seed", "cost", "diverged", "peak_torque")
-#: Outputs of the execution layer the sweep asks for.
+#: Outputs of the execution layer (:data:`flexjoint.execution.OUTPUTS`) the sweep stores.
 _OUTPUTS: tuple[str, ...] = ("cost", "diverged", "peak_torque")
+#: Columns after the parameter columns, in order.
+RESULT_COLUMNS: tuple[str, ...] = ("seed", *_OUTPUTS)
 #: Output formats.
 FORMATS: tuple[str, ...] = ("parquet", "csv")
 _SUFFIXES = {".parquet": "parquet", ".pq": "parquet", ".csv": "csv"}
@@ -811,7 +811,7 @@ class _Journal:
                 with np.load(f, allow_pickle=False) as data:
                     arrays = {k: data[k] for k in _OUTPUTS}
                 ok = 0 <= a < b <= n and all(len(v) == b - a for v in arrays.values()) and not taken[a:b].any()
-            except (ValueError, OSError, KeyError):
+            except Exception:  # unreadable in any way (cut short, not an npz): run those episodes again
                 ok = False
             if not ok:
                 f.unlink()
@@ -823,11 +823,16 @@ class _Journal:
         """Store one finished chunk (atomically)."""
         path = self.dir / f"chunk-{start:012d}-{stop:012d}.npz"
 
+        arrays: dict[str, Any] = {k: outputs[k] for k in _OUTPUTS}
+
         def write(tmp: Path) -> None:
             with tmp.open("wb") as fh:
-                np.savez(fh, cost=outputs["cost"], diverged=outputs["diverged"], peak_torque=outputs["peak_torque"])
+                np.savez(fh, **arrays)
 
-        _replace_atomically(path, write)
+        try:
+            _replace_atomically(path, write)
+        except OSError as exc:
+            raise ConfigError(f"cannot write the sweep journal {str(self.dir)!r}: {exc.strerror or exc}") from None
 
     def is_empty(self) -> bool:
         """Whether no chunk is stored."""
@@ -991,7 +996,8 @@ def run_sweep(
         for k in _OUTPUTS:
             table[k] = outputs[k]
         table = {k: table[k] for k in definition.columns}
-        result = SweepResult(definition, table, path, where or "in-process", sizing, resumed,
+        where = where or ("in-process" if todo else "none (every episode from the journal)")
+        result = SweepResult(definition, table, path, where, sizing, resumed,
                              time.perf_counter() - t0)
         if path is not None and form is not None:
             try:
