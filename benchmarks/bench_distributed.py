@@ -120,7 +120,7 @@ def projection(n: int, machines: int, t_o: float, t_ep: float, t_task_sched: flo
     slots = machines * SLOTS_PER_MACHINE
     c = choose_chunk_size(n, slots, t_o, t_ep).chunk_size
     tasks = math.ceil(n / c)
-    compute = (n * t_ep + tasks * t_o) / slots
+    compute = math.ceil(tasks / slots) * (c * t_ep + t_o)  # waves of equal chunks
     scheduler = tasks * t_task_sched
     network = n * (client["input_bytes_per_episode"] + client["output_bytes_per_episode"]) * 2 / NETWORK_BYTES_PER_S
     serial = n * (client["slice_s_per_episode"] + client["write_s_per_episode"])

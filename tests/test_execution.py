@@ -216,7 +216,10 @@ def test_chunk_size_rule_by_hand() -> None:
     # cap-bound: 30 s / 3 ms = 10 000 < 10^7 / 32
     s = choose_chunk_size(10**7, 2, 1e-3, 3e-3)
     assert (s.chunk_size, s.rule) == (10_000, "cap")
-    s = choose_chunk_size(50, 2, 1.0, 1e-5)
+    # never fewer chunks than slots: 10^5 / 200 = 500 although the overhead asks for 6667
+    s = choose_chunk_size(10**5, 200, 4e-3, 3e-5)
+    assert (s.chunk_size, s.rule) == (500, "slots")
+    s = choose_chunk_size(50, 1, 1.0, 1e-5)
     assert (s.chunk_size, s.rule) == (50, "all")
 
 
@@ -224,10 +227,10 @@ def test_chunk_size_rule_by_hand() -> None:
 def test_chunk_size_properties(n: int, w: int, t_o: float, t_ep: float) -> None:
     s = choose_chunk_size(n, w, t_o, t_ep)
     c = s.chunk_size
-    assert 1 <= c <= n
-    if s.rule != "all":
+    assert 1 <= c <= math.ceil(n / w)  # every slot can get a chunk
+    if s.rule not in ("all", "slots"):
         # never below the size that keeps the overhead under OVERHEAD_FRACTION …
-        assert c >= min(n, math.ceil(t_o / (OVERHEAD_FRACTION * t_ep))) - 1
+        assert c >= math.ceil(t_o / (OVERHEAD_FRACTION * t_ep))
     if s.rule in ("balance", "cap"):
         # … and otherwise no more than the balance size and the work cap
         assert c <= math.ceil(n / (CHUNKS_PER_SLOT * w))
@@ -238,7 +241,7 @@ def test_automatic_size_is_measured(batch: Any) -> None:
     per, shared, _ = batch
     res = run_episodes(per, shared)
     s = res.sizing
-    assert s.rule in ("overhead", "balance", "cap", "all")
+    assert s.rule in ("overhead", "balance", "cap", "slots", "all")
     assert s.task_overhead_s is not None and s.task_overhead_s > 0
     assert s.episode_cost_s is not None and s.episode_cost_s > 0
 
@@ -373,3 +376,12 @@ def test_region_of_attraction_on_the_cluster_is_the_same_grid(local2: Executor) 
     assert np.array_equal(here.converged, there.converged)
     assert np.array_equal(here.final_error, there.final_error)
     assert here.converged.any() and not here.converged.all()
+
+
+@pytest.mark.parametrize("module", ["flexjoint.execution", "flexjoint.sweep"])
+def test_docstring_examples_run(module: str) -> None:
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0

@@ -590,7 +590,8 @@ class ChunkSizing:
         Measured per-task overhead and cost of one episode, s (``None`` when the size was given).
     rule : str
         ``"given"``, ``"overhead"`` (the size that keeps the overhead small), ``"balance"``
-        (chunks per slot), ``"cap"`` (most work per chunk) or ``"all"`` (fewer episodes than that).
+        (chunks per slot), ``"cap"`` (most work per chunk), ``"slots"`` (one chunk per slot)
+        or ``"all"`` (one chunk).
     """
 
     chunk_size: int
@@ -621,13 +622,20 @@ def choose_chunk_size(
         c_overhead = ceil(t_o / (overhead_fraction · t_ep))   # overhead ≤ 2 % of a task
         c_balance  = ceil(N / (chunks_per_slot · W))          # ≈ 16 chunks per slot
         c_cap      = floor(max_task_s / t_ep)                 # ≤ 30 s of work per chunk
-        chunk      = min(N, max(c_overhead, min(c_balance, c_cap)))
+        c_slots    = ceil(N / W)                              # never fewer chunks than slots
+        chunk      = min(c_slots, max(c_overhead, min(c_balance, c_cap)))
+
+    The overhead bound wins over balance, but not over keeping every slot busy: with fewer
+    episodes than ``W · c_overhead`` one chunk per slot (``t_o + c_slots · t_ep``) is faster
+    than leaving slots idle.
 
     Examples
     --------
     >>> s = choose_chunk_size(10**6, 2, task_overhead_s=4e-3, episode_cost_s=3e-5)
     >>> s.chunk_size, s.rule
     (31250, 'balance')
+    >>> choose_chunk_size(10**5, 200, task_overhead_s=4e-3, episode_cost_s=3e-5).chunk_size
+    500
     """
     n = max(int(n_episodes), 1)
     w = max(int(slots), 1)
@@ -636,12 +644,13 @@ def choose_chunk_size(
     c_over = max(1, math.ceil(t_o / (overhead_fraction * t_ep)))
     c_bal = max(1, math.ceil(n / (chunks_per_slot * w)))
     c_cap = max(1, math.floor(max_task_s / t_ep))
-    limited, rule = (c_bal, "balance") if c_bal <= c_cap else (c_cap, "cap")
-    if c_over > limited:
-        limited, rule = c_over, "overhead"
-    if limited >= n:
-        limited, rule = n, "all"
-    return ChunkSizing(limited, w, t_o, t_ep, rule)
+    c_slots = max(1, math.ceil(n / w))
+    size, rule = (c_bal, "balance") if c_bal <= c_cap else (c_cap, "cap")
+    if c_over > size:
+        size, rule = c_over, "overhead"
+    if size >= c_slots:
+        size, rule = c_slots, ("all" if w == 1 or c_slots == n else "slots")
+    return ChunkSizing(size, w, t_o, t_ep, rule)
 
 
 def _split(ranges: Sequence[tuple[int, int]], size: int) -> deque[tuple[int, int]]:

@@ -217,7 +217,7 @@ def randomize_plants(
     --------
     >>> p = np.array([PlantParams().to_array()])
     >>> out = randomize_plants(p, np.array([7]), 10.0)
-    >>> bool(np.all(np.abs(out / p - 1.0) <= 0.1)), out[0, 0] == p[0, 0]
+    >>> bool(np.all(np.abs(out / p - 1.0) <= 0.1)), bool(out[0, 0] == p[0, 0])
     (True, True)
     """
     nom = np.asarray(nominal, dtype=np.float64)
