@@ -385,3 +385,26 @@ def test_docstring_examples_run(module: str) -> None:
 
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def _always_kill(inputs: dict[str, Any]) -> dict[str, Any]:
+    """Chunk transform that kills its worker every time (a chunk that crashes any worker)."""
+    os.kill(os.getpid(), signal.SIGKILL)
+    return inputs
+
+
+@pytest.mark.slow
+def test_a_chunk_that_kills_every_worker_is_an_execution_error() -> None:
+    import sys
+
+    import cloudpickle
+
+    pytest.importorskip("distributed")
+    module = sys.modules[__name__]
+    cloudpickle.register_pickle_by_value(module)
+    try:
+        with Executor("local:2") as ex, pytest.raises(ExecutionError, match="died each time"):
+            ex.run_episodes({"seeds": np.arange(4)}, {"controller": paper_preset("pd-pd")}, chunk_size=4,
+                            transform=_always_kill)
+    finally:
+        cloudpickle.unregister_pickle_by_value(module)
