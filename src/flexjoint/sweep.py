@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 from ._validate import as_real, path_arg
 from .controllers import CONTROLLERS, GAIN_FIELDS, ControllerSpec, controller_mode
 from .disturbances import Disturbance
-from .errors import ConfigError, ParameterError
+from .errors import ConfigError, ExecutionError, ParameterError
 from .execution import SCHEDULER_HELP, ChunkSizing, Executor, environment_signature
 from .plant import PLANT_FIELDS, PlantParams
 from .references import Reference
@@ -938,8 +938,8 @@ def run_sweep(
                     _Journal(path, _journal_identity(definition), False).remove()
             return SweepResult(definition, load_sweep(path), path, "none (already complete)", None, 0,
                                time.perf_counter() - t0, already_complete=True)
-    outputs = {k: np.empty(n, dtype=dt) for k, dt in (("cost", np.float64), ("diverged", np.bool_),
-                                                        ("peak_torque", np.float64))}
+    outputs: dict[str, NDArray[Any]] = {k: np.empty(n, dtype=np.bool_ if k == "diverged" else np.float64)
+                                        for k in _OUTPUTS}
     seen = np.zeros(n, dtype=np.int8)
     journal = None if path is None else _Journal(path, _journal_identity(definition), overwrite)
     resumed = 0
@@ -988,8 +988,6 @@ def run_sweep(
         finally:
             bar.close()
         if not np.all(seen == 1):
-            from .errors import ExecutionError
-
             raise ExecutionError(f"{int(np.sum(seen != 1))} episodes were not run exactly once")
         table: dict[str, NDArray[Any]] = dict(source.parameter_table())
         table["seed"] = source.seeds(0, n)
