@@ -30,7 +30,7 @@ pytest.importorskip("pyarrow")  # Parquet output: flexjoint[sweep]
 from flexjoint import PlantParams, paper_preset, simulate
 from flexjoint.analysis import spectral_radius_batch
 from flexjoint.cli import build_parser, main
-from flexjoint.errors import ConfigError
+from flexjoint.errors import ConfigError, ParameterError
 from flexjoint.simulate import SimConfig
 from flexjoint.sweep import (
     PARAMETERS,
@@ -469,3 +469,19 @@ def _session(pid: int) -> int | None:
         return os.getsid(pid)
     except OSError:
         return None
+
+
+def test_a_scenario_setting_is_one_registry_entry(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A per-episode scalar argument of simulate_batch (e.g. a future torque limit) needs one entry."""
+    import flexjoint.sweep as sweep_mod
+
+    entry = sweep_mod.SweepParameter("torque_limit", "torque_limit", None, "N·m", "actuator limit", 0.0, True)
+    monkeypatch.setitem(sweep_mod.PARAMETERS, "torque_limit", entry)
+    swept = SweepDefinition(controller="pd-pd", grid=(GridAxis("torque_limit", 10.0, 30.0, 3),), samples=1)
+    part = sweep_mod.SweepSource(swept).slice(0, 3)
+    assert np.array_equal(part["torque_limit"], [10.0, 20.0, 30.0])
+    assert swept.columns[0] == "torque_limit"
+    fixed = sweep_mod.SweepSource(SweepDefinition(controller="pd-pd", fixed=(("torque_limit", 50.0),)))
+    assert fixed.shared["torque_limit"] == 50.0 and "torque_limit" not in fixed.slice(0, 1)
+    with pytest.raises(ParameterError, match="torque_limit must be positive"):
+        SweepDefinition(controller="pd-pd", fixed=(("torque_limit", 0.0),))
