@@ -440,7 +440,11 @@ def test_ctrl_c_shuts_the_cluster_down_and_leaves_nothing_half_written(tmp_path:
     proc = subprocess.Popen(args, env=_env(), stderr=subprocess.PIPE, start_new_session=True)
     try:
         _wait_for(lambda: _chunks(tmp_path / "c.parquet.journal") >= 2, proc)
-        group = [psutil.Process(pid) for pid in psutil.pids() if _session(pid) == proc.pid and pid != proc.pid]
+        group = []
+        for pid in psutil.pids():
+            if pid != proc.pid and _session(pid) == proc.pid:
+                with contextlib.suppress(psutil.NoSuchProcess):  # a helper that already ended
+                    group.append(psutil.Process(pid))
         assert group  # the worker processes of the cluster it started
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
         rc = proc.wait(HANG_GUARD_S)
@@ -448,13 +452,13 @@ def test_ctrl_c_shuts_the_cluster_down_and_leaves_nothing_half_written(tmp_path:
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-    assert rc == 130
-    assert err.strip().splitlines()[-1] == "flexjoint: interrupted; rerun the same command to resume"
-    assert "Traceback" not in err
+    assert rc == 130, err
+    assert err.strip().splitlines()[-1] == "flexjoint: interrupted; rerun the same command to resume", err
+    assert "Traceback" not in err, err
     _, alive = psutil.wait_procs(group, timeout=60)
-    assert not alive
+    assert not alive, [p.pid for p in alive]
     assert not out.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.parquet.journal"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.parquet.journal"], list(tmp_path.iterdir())
     for f in (tmp_path / "c.parquet.journal").glob("chunk-*.npz"):
         with np.load(f) as data:
             assert set(data.files) == {"cost", "diverged", "peak_torque"}

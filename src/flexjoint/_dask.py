@@ -89,6 +89,9 @@ class Backend:
                 self.cluster = LocalCluster(
                     n_workers=self.target.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                     scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR,
+                    # No dashboard; the scheduler's small HTTP server (health, metrics) on a free
+                    # loopback port, not on 8787 of every interface.
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                 )
                 self.client = Client(self.cluster, set_as_default=False, timeout=self.connect_timeout)
             except Exception as exc:  # e.g. no port, no memory, processes cannot start
