@@ -1,11 +1,13 @@
 """flexjoint: fuzzy cascaded PD control of under-actuated flexible-joint manipulators.
 
 Importing the package registers the Gymnasium environment
-``flexjoint/FlexibleJoint-v0`` and nothing more.
+``flexjoint/FlexibleJoint-v0`` and the controller families (the paper's controllers and
+the classical baselines of :mod:`flexjoint.baselines`), and nothing more.
 """
 
 from __future__ import annotations
 
+from . import baselines as _baselines  # noqa: F401  (registers lqr, feedback-linearization, composite)
 from .controllers import (
     CONTROLLERS,
     GAIN_FIELDS,

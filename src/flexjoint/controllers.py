@@ -293,17 +293,31 @@ def paper_preset(name: str = "fuzzy-fuzzy") -> ControllerSpec:
     return ControllerSpec.from_mapping(name, tomllib.loads(text), where="preset 'paper'")
 
 
-def load_gains(source: str | Path, name: str) -> ControllerSpec:
-    """Read gains for controller ``name`` from ``"paper"`` or a TOML file.
+def load_gains(source: str | Path, name: str) -> Any:
+    """Read gains for controller ``name`` from ``"paper"``, ``"default"`` or a TOML file.
+
+    For the paper's controllers ``"paper"`` and ``"default"`` are the paper's tuned values
+    and the file holds the layout of :meth:`ControllerSpec.to_mapping`. For another
+    registered family (the classical baselines of :mod:`flexjoint.baselines`) both give
+    the family's documented default parameters and the file is read by the family's
+    ``from_mapping`` (e.g. ``log10_q1 = 3.0`` … for ``lqr``).
+
+    Returns
+    -------
+    ControllerSpec or the family's spec object
 
     Raises
     ------
     ConfigError
-        If the file is missing, unreadable, not valid TOML, holds unknown keys,
-        wrong types, or lacks a gain the controller needs.
+        If the controller is unknown, the file is missing, unreadable, not valid TOML,
+        holds unknown keys, wrong types, or lacks a gain the controller needs.
     """
-    controller_mode(name)
-    if str(source) == "paper":
+    from .families import controller_family
+
+    family = controller_family(name)
+    if family is not CASCADE:
+        return _load_family_gains(family, source, name)
+    if str(source) in ("paper", "default"):
         return paper_preset(name)
     path = Path(source)
     data = read_toml_file(path, "gains file", "give 'paper' or a .toml path")
@@ -315,6 +329,25 @@ def load_gains(source: str | Path, name: str) -> ControllerSpec:
         raise ConfigError(f"gains file {str(path)!r}: {exc}") from None
     except TypeError as exc:
         raise ConfigError(f"gains file {str(path)!r}: {exc}") from None
+
+
+def _load_family_gains(family: ControllerFamily, source: str | Path, name: str) -> Any:
+    """``load_gains`` for a family other than the paper's: its defaults or its gains-file layout."""
+    if str(source) in ("paper", "default"):
+        if family.default_spec is None:
+            raise ConfigError(f"controller {name!r} has no default gains; give a gains file")
+        return family.default_spec(name)
+    if family.from_mapping is None:
+        raise ConfigError(f"controller family {family.name!r} cannot read gains files")
+    path = Path(source)
+    data = read_toml_file(path, "gains file", "give 'default' or a .toml path")
+    where = f"gains file {str(path)!r}"
+    try:
+        return family.from_mapping(name, data, where)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

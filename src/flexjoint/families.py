@@ -26,17 +26,37 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from .errors import ConfigError
 
 __all__ = [
     "ControllerFamily",
+    "ControllerObject",
     "PlantFamily",
     "controller_family",
     "controller_names",
     "register_controller_family",
 ]
+
+
+@runtime_checkable
+class ControllerObject(Protocol):
+    """What flexjoint needs of a controller object (a family's spec): its name and gains layout.
+
+    :class:`flexjoint.controllers.ControllerSpec` and the baseline specs of
+    :mod:`flexjoint.baselines` satisfy it.
+    """
+
+    name: str
+
+    def to_mapping(self) -> dict[str, Any]:
+        """The gains-file layout."""
+        ...
+
+    def to_toml(self) -> str:
+        """The gains file."""
+        ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +125,27 @@ class ControllerFamily:
         ``pack(spec) -> ndarray`` packing a controller object of this family.
     unpack : callable, optional
         ``unpack(name, row) -> spec``, the inverse of ``pack``.
+    prepare : callable, optional
+        ``prepare(params, model, reference, config) -> rows``: the rows the compiled law
+        reads, computed in Python before the kernel from the packed parameters
+        ``params`` (1 or B rows of :attr:`param_names`), the controller's plant models
+        ``model`` (1 or B packed rows), the :class:`~flexjoint.references.Reference` and
+        the :class:`~flexjoint.simulate.SimConfig` (1 or B rows; e.g. the parameters
+        followed by a gain designed for the model, as the LQR does). Without it the
+        law reads ``params`` as they are.
+    from_mapping : callable, optional
+        ``from_mapping(name, data, where) -> spec``: a controller object from a gains-file
+        table (unknown keys are an error); :func:`flexjoint.controllers.load_gains` reads
+        families' gains files with it.
+    default_spec : callable, optional
+        ``default_spec(name) -> spec``: the documented default parameters (what
+        ``--gains paper``/``default`` gives for a family without published gains).
+    signal_units : mapping of str to str
+        Unit of each of :attr:`signal_names`.
+    search_bounds : mapping of str to (float, float)
+        The default tuning box of the free parameters (``flexjoint.tuning.default_space``).
+    search_fixed : mapping of str to float
+        Parameters a default tuning space holds fixed.
     """
 
     name: str
@@ -116,6 +157,12 @@ class ControllerFamily:
     cache: bool = True
     pack: Callable[[Any], Any] | None = field(default=None, compare=False)
     unpack: Callable[[str, Any], Any] | None = field(default=None, compare=False)
+    prepare: Callable[[Any, Any, Any, Any], Any] | None = field(default=None, compare=False)
+    from_mapping: Callable[[str, Mapping[str, Any], str], Any] | None = field(default=None, compare=False)
+    default_spec: Callable[[str], Any] | None = field(default=None, compare=False)
+    signal_units: Mapping[str, str] = field(default_factory=dict, compare=False)
+    search_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict, compare=False)
+    search_fixed: Mapping[str, float] = field(default_factory=dict, compare=False)
 
     def variant(self, controller: str) -> int:
         """Variant number of ``controller`` in this family."""

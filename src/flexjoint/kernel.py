@@ -516,7 +516,7 @@ _P_DIMS = _P_WORK = _P_INIT = _P_STEP = _P_ZERO_D = _P_DRAW = _P_DET = _LAW = _E
 _LAW_WORK = 0
 
 _SOURCES = ("kernel.py", "integrators.py", "families.py", "_rng.py", "references.py", "plant.py", "fuzzy.py",
-            "controllers.py")
+            "controllers.py", "baselines.py")
 
 
 @lru_cache(maxsize=1)

@@ -108,7 +108,8 @@ def trajectory_figure(traj: Trajectory, axes: Sequence[Any] | None = None) -> Fi
     """Draw a trajectory in four panels and return the figure (nothing is written).
 
     Panels: ``x1`` and the reference ``x1d``; ``x3`` and ``x3d``; the torque ``u``; the
-    FLR outputs ``Δk``. States are drawn on the integration grid ``traj.t``, the
+    FLR outputs ``Δk`` (for a classical baseline, its own signals: ``u_ff``, ``v``,
+    ``u_slow``/``u_fast``). States are drawn on the integration grid ``traj.t``, the
     per-control-step signals as steps held over each control period (``traj.t_control``).
 
     Parameters
@@ -140,7 +141,7 @@ def trajectory_figure(traj: Trajectory, axes: Sequence[Any] | None = None) -> Fi
     ax.legend(loc="best")
     ax = axs[1]
     ax.plot(traj.t, traj.states[:, 2], label="$x_3$ (motor)")
-    if np.isfinite(traj.signals["x3d"]).any():
+    if "x3d" in traj.signals and np.isfinite(traj.signals["x3d"]).any():
         ax.step(tc, traj.signals["x3d"], where="post", ls="--", color="k", label="$x_{3d}$")
     ax.set_ylabel("motor angle (rad)")
     ax.legend(loc="best")
@@ -148,10 +149,20 @@ def trajectory_figure(traj: Trajectory, axes: Sequence[Any] | None = None) -> Fi
     ax.step(tc, traj.signals["u"], where="post", color="C3")
     ax.set_ylabel("torque u (N·m)")
     ax = axs[3]
-    for key, lab in (("dkp1", r"$\Delta k_{p1}$"), ("dkd1", r"$\Delta k_{d1}$"),
-                     ("dkp2", r"$\Delta k_{p2}$"), ("dkd2", r"$\Delta k_{d2}$")):
-        ax.step(tc, traj.signals[key], where="post", label=lab)
-    ax.set_ylabel("FLR output")
+    if "dkp1" in traj.signals:
+        for key, lab in (("dkp1", r"$\Delta k_{p1}$"), ("dkd1", r"$\Delta k_{d1}$"),
+                         ("dkp2", r"$\Delta k_{p2}$"), ("dkd2", r"$\Delta k_{d2}$")):
+            ax.step(tc, traj.signals[key], where="post", label=lab)
+        ax.set_ylabel("FLR output")
+    else:  # another controller family (docs/baselines.md): its own signals
+        from .families import controller_family
+
+        family = controller_family(traj.controller.name)
+        for key in family.signal_names:
+            if key != "x3d":
+                unit = family.signal_units.get(key, "")
+                ax.step(tc, traj.signals[key], where="post", label=f"{key} ({unit})" if unit else key)
+        ax.set_ylabel(f"{traj.controller.name} signals")
     ax.set_xlabel("time t (s)")
     ax.legend(loc="best", ncol=4, fontsize="small")
     status = "diverged" if traj.diverged else f"J = {traj.cost:.4g} rad"

@@ -30,7 +30,7 @@ from ._validate import as_real, positive
 from .controllers import CASCADE, GAIN_FIELDS, ControllerSpec, fuzzy_domain_array
 from .disturbances import Disturbance
 from .errors import ConfigError, ParameterError
-from .families import ControllerFamily, controller_family
+from .families import ControllerFamily, ControllerObject, controller_family
 from .fuzzy import DE_DOMAIN, E_DOMAIN
 from .integrators import INTEGRATORS
 from .kernel import SINGLE_LINK, BatchSettings, EpisodeInputs, EpisodeOutputs, compiled_kernel
@@ -324,8 +324,9 @@ class Trajectory:
 
     Attributes
     ----------
-    controller : ControllerSpec
-        Controller and gains used.
+    controller : ControllerSpec or a baseline spec
+        Controller and gains used (the family's own controller object for the classical
+        baselines, e.g. :class:`flexjoint.baselines.LQRSpec`).
     reference, disturbance : Reference, Disturbance
         Models used.
     seed : int
@@ -356,7 +357,7 @@ class Trajectory:
     Comparing never raises; trajectories are not hashable.
     """
 
-    controller: ControllerSpec
+    controller: Any
     reference: Reference
     disturbance: Disturbance
     seed: int
@@ -468,7 +469,7 @@ class Trajectory:
             df = pd.DataFrame(columns, index=pd.Index(self.t, name="t"))
         else:
             raise ConfigError(f"unknown grid {grid!r}; choose 'control' or 'integration'")
-        df.attrs["units"] = {c: SIGNAL_UNITS[c] for c in df.columns}
+        df.attrs["units"] = {c: _signal_unit(c) for c in df.columns}
         return df
 
     def to_response(self) -> Any:
@@ -597,7 +598,7 @@ class EpisodeRecord:
     ----------
     index : int
         Position ``b`` in the batch.
-    controller : ControllerSpec
+    controller : ControllerSpec or a baseline spec
     plant : PlantParams
     x0 : tuple of 4 float
         Initial state (rad, rad/s, rad, rad/s).
@@ -615,7 +616,7 @@ class EpisodeRecord:
     """
 
     index: int
-    controller: ControllerSpec
+    controller: Any
     plant: PlantParams
     x0: tuple[float, float, float, float]
     seed: int
@@ -774,7 +775,7 @@ MIN_THREADED_BATCH = 16
 
 
 def _specs_to_family(
-    controller: str | ControllerSpec | Sequence[ControllerSpec], gains: ArrayLike | None,
+    controller: str | ControllerSpec | ControllerObject | Sequence[Any], gains: ArrayLike | None,
 ) -> tuple[ControllerFamily, list[str], NDArray[np.float64]]:
     """Resolve the controller argument of :func:`simulate_batch` to one family, names and packed rows."""
     if isinstance(controller, str):
@@ -842,7 +843,7 @@ def _run_threaded(run: Any, inp: EpisodeInputs, cfg: BatchSettings, out: Episode
 
 
 def simulate_batch(
-    controller: str | ControllerSpec | Sequence[ControllerSpec],
+    controller: str | ControllerSpec | ControllerObject | Sequence[Any],
     gains: ArrayLike | None = None,
     *,
     plant: PlantParams | Sequence[PlantParams] | ArrayLike | None = None,
@@ -859,12 +860,16 @@ def simulate_batch(
 
     Parameters
     ----------
-    controller : str, ControllerSpec or sequence of ControllerSpec
+    controller : str, spec or sequence of specs
         A controller name (then ``gains`` is required), one spec, or one spec per episode
-        (all of one controller family).
+        (all of one controller family): a :class:`ControllerSpec` or another family's spec
+        (:class:`flexjoint.baselines.LQRSpec`, …).
     gains : array_like, shape (B, P) or (P,), optional
         Packed parameters in the family's ``param_names`` order (with a name; for the
-        paper's controllers :data:`flexjoint.controllers.GAIN_FIELDS`).
+        paper's controllers :data:`flexjoint.controllers.GAIN_FIELDS`). A family with a
+        ``prepare`` hook (``lqr``: the gain designed for each episode's controller model,
+        reference and control period) turns them into the rows its law reads; the
+        result's ``gains`` keep the parameters given.
     plant : PlantParams, sequence of PlantParams or array (B, 7), optional
         Parameters of the simulated plant (the paper's by default).
     x0 : array_like, shape (4,) or (B, 4), optional
@@ -920,11 +925,15 @@ def simulate_batch(
     seed_b = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
     true_plants, model_plants, effects = scen.pack(plants, seed_b, cfg)
     variants = np.array([family.variant(n) for n in names], dtype=np.int64)
+    # Families whose law reads more than its parameters (e.g. the LQR gain designed for the
+    # controller's model) compute those rows here, once per distinct parameter set.
+    law_rows = g if family.prepare is None else np.asarray(family.prepare(g, model_plants, ref, cfg),
+                                                            dtype=np.float64)
     names_b = tuple(names) if len(names) == B else tuple(names * B)
 
     inp = EpisodeInputs(
         variant=_rows(variants, B, np.int64),
-        params=_rows(g, B, np.float64),
+        params=_rows(law_rows, B, np.float64),
         plant=_rows(true_plants, B, np.float64),
         model=_rows(model_plants, B, np.float64),
         x0=_rows(x0a, B, np.float64),
@@ -962,6 +971,30 @@ def simulate_batch(
         model_plants=np.array(np.broadcast_to(model_plants, (B, model_plants.shape[1])), order="C"),
         scenario=scen, family=family.name,
     )
+
+
+def _is_family_spec(spec: Any) -> bool:
+    """Whether ``spec`` is a controller object a registered family packs (e.g. ``LQRSpec``)."""
+    name = getattr(spec, "name", None)
+    if not isinstance(name, str) or isinstance(spec, (str, bytes)):
+        return False
+    try:
+        return controller_family(name).pack is not None
+    except ConfigError:
+        return False
+
+
+def _signal_unit(name: str) -> str:
+    """Unit of a trajectory signal: :data:`SIGNAL_UNITS`, else the family that records it."""
+    if name in SIGNAL_UNITS:
+        return SIGNAL_UNITS[name]
+    from .families import controller_names
+
+    for c in controller_names():
+        units = controller_family(c).signal_units
+        if name in units:
+            return units[name]
+    return ""
 
 
 def _single_x0(x0: ArrayLike | None) -> NDArray[np.float64] | None:
@@ -1004,7 +1037,7 @@ def _single_plant(plant: Any) -> PlantParams | None:
 
 
 def simulate(
-    spec: ControllerSpec,
+    spec: ControllerSpec | ControllerObject,
     *,
     reference: str | Reference = "step",
     disturbance: str | Disturbance = "none",
@@ -1017,8 +1050,9 @@ def simulate(
 
     Parameters
     ----------
-    spec : ControllerSpec
-        Controller and gains.
+    spec : ControllerSpec or a baseline spec
+        Controller and gains: a :class:`ControllerSpec` or another registered family's
+        controller object (:class:`flexjoint.baselines.LQRSpec`, …).
     reference : str or Reference
         ``"step"`` (default), ``"sine"``, ``"square"`` or a :class:`Reference`. The
         default step returns to 0 at 10 s (the paper's); for a longer episode with a
@@ -1046,8 +1080,8 @@ def simulate(
             f"simulate runs one episode, but got a sequence of {len(spec)} ControllerSpecs; "
             "use simulate_batch for several"
         )
-    if not isinstance(spec, ControllerSpec):
-        raise ConfigError(f"simulate needs a ControllerSpec, got {type(spec).__name__}")
+    if not isinstance(spec, ControllerSpec) and not _is_family_spec(spec):
+        raise ConfigError(f"simulate needs a ControllerSpec (or a registered family's spec), got {type(spec).__name__}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ParameterError(
             f"seed must be an integer, got {seed!r}"
