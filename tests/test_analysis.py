@@ -551,7 +551,7 @@ def test_analyze_report_and_json(name: str) -> None:
 EXTRA_JSON_KEYS = (
     "controller", "set_point", "L", "theorem1_conditions_fuzzy_worst", "violated_assumption",
     "true_e3_row", "true_error_jacobian_eigs", "continuous_equivalent_zoh",
-    "continuous_equivalent_euler", "locally_stable", "notes",
+    "continuous_equivalent_euler", "locally_stable", "notes", "margins_zoh",
 )
 
 

@@ -16,12 +16,26 @@ result is checked numerically against the compiled plant and control law.
 * :func:`region_of_attraction` — grid of initial states by batch simulation.
 * :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check.
 * :func:`analyze` → :class:`StabilityReport`; :func:`analyze_to_json` for the CLI.
+* The classical baselines (:mod:`flexjoint.baselines`): :func:`linearize_baseline`,
+  :func:`analyze_baseline` → :class:`BaselineReport`; for every controller
+  :func:`family_spectral_radius_batch` / :func:`family_is_stable_batch` (the one batch
+  stability check) and :func:`loop_margins` (gain and phase margins, python-control).
 
 See ``docs/stability.md`` for the derivation and the numbers.
 """
 
 from __future__ import annotations
 
+from .baselines import (
+    BaselineReport,
+    LoopMargins,
+    analyze_baseline,
+    family_is_stable_batch,
+    family_spectral_radius_batch,
+    linearize_baseline,
+    loop_margins,
+    margins_of,
+)
 from .fast import effective_gains_batch, is_stable_batch, spectral_radius_batch
 from .linear import (
     DISCRETIZATIONS,
@@ -54,26 +68,34 @@ __all__ = [
     "JSON_KEYS",
     "STATE_NAMES",
     "THEOREM1_NAMES",
+    "BaselineReport",
     "CornerResult",
     "DiscreteMap",
     "Equilibrium",
     "Linearization",
+    "LoopMargins",
     "PaperJacobian",
     "RegionOfAttraction",
     "StabilityReport",
     "TransferFunctionResult",
     "analyze",
+    "analyze_baseline",
     "analyze_to_json",
     "default_range",
     "discretize",
     "effective_gains_batch",
     "equilibrium",
     "exact_jacobians",
+    "family_is_stable_batch",
+    "family_spectral_radius_batch",
     "finite_difference_jacobians",
     "fuzzy_corners",
     "is_stable_batch",
     "jsonable",
     "linearize",
+    "linearize_baseline",
+    "loop_margins",
+    "margins_of",
     "paper_jacobian",
     "period_matrices",
     "plot_regions",

@@ -30,7 +30,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..controllers import GAIN_FIELDS, USES_FLR, controller_mode
+from ..controllers import CONTROLLERS, GAIN_FIELDS, USES_FLR, controller_mode
 from ..errors import ConfigError, ParameterError
 from ..fuzzy import DE_DOMAIN, E_DOMAIN, flr_scalar
 from ..plant import PlantParams
@@ -174,7 +174,15 @@ def spectral_radius_batch(
     >>> rho = spectral_radius_batch("pd-pd", paper_preset("pd-pd").to_array())
     >>> rho.shape, bool(rho[0] < 1)
     ((1,), True)
+
+    Another registered controller (a classical baseline such as ``lqr``) is passed on to
+    :func:`flexjoint.analysis.family_spectral_radius_batch` with its own packed parameters.
     """
+    if controller not in CONTROLLERS:
+        from .baselines import family_spectral_radius_batch
+
+        return family_spectral_radius_batch(controller, gains, plant, set_point, method,
+                                            control_period=control_period, dt=dt)
     controller_mode(controller)
     if method not in DISCRETIZATIONS:
         raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(DISCRETIZATIONS)}")

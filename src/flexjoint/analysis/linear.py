@@ -90,7 +90,7 @@ def _plant(plant: PlantParams | None) -> PlantParams:
     return plant
 
 
-def _spec(spec: ControllerSpec) -> ControllerSpec:
+def _spec(spec: Any) -> ControllerSpec:
     if not isinstance(spec, ControllerSpec):
         raise ConfigError(f"expected a ControllerSpec, got {type(spec).__name__}")
     return spec

@@ -20,7 +20,9 @@ import numpy as np
 
 from ..controllers import USES_FLR, ControllerSpec
 from ..errors import ConfigError, ParameterError
+from ..families import ControllerObject
 from ..plant import PlantParams
+from .baselines import BaselineReport, LoopMargins, margins_of
 from .linear import (
     CornerResult,
     DiscreteMap,
@@ -130,6 +132,9 @@ class StabilityReport:
         Frozen-gain FLR-box corners (empty without FLRs).
     notes : tuple of str
         Explanations (the violated assumption, what applies to this controller).
+    margins : LoopMargins or None
+        Gain and phase margins of the linearized loop broken at the plant input, on the
+        zero-order-hold model (:func:`flexjoint.analysis.loop_margins`).
     """
 
     controller: str
@@ -148,6 +153,7 @@ class StabilityReport:
     euler: DiscreteMap
     corners: tuple[CornerResult, ...]
     notes: tuple[str, ...]
+    margins: LoopMargins | None = None
 
     # -- the command-line contract's quantities
     @property
@@ -309,20 +315,29 @@ def _summary(r: StabilityReport) -> str:
                     f"Euler {c.spectral_radius_euler:.6f}, continuous max Re "
                     f"{max(z.real for z in c.eigs):.6g}"
                 )
+    if r.margins is not None:
+        m = r.margins
+        lines += [
+            "",
+            "5. Margins, loop broken at the plant input (ZOH model, gains at zero error): "
+            f"gain margin {m.gain_margin:.4g} ({m.gain_margin_db:.3g} dB; upper {m.upper_gain_margin:.4g}, "
+            f"lower {m.lower_gain_margin:.4g}), phase margin {m.phase_margin_deg:.4g} deg "
+            f"at {m.gain_crossover:.4g} rad/s, stability margin {m.stability_margin:.4g}",
+        ]
     if r.notes:
         lines += ["", "Notes:"] + [f" - {n}" for n in r.notes]
     return "\n".join(lines)
 
 
 def analyze(
-    spec: ControllerSpec,
+    spec: ControllerSpec | ControllerObject,
     plant: PlantParams | None = None,
     set_point: float = 1.0,
     L: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
     *,
     config: Any = None,
     corners: bool = True,
-) -> StabilityReport:
+) -> StabilityReport | BaselineReport:
     """Run every stability analysis of issue 3 for one controller.
 
     Parameters
@@ -343,12 +358,21 @@ def analyze(
 
     Returns
     -------
-    StabilityReport
+    StabilityReport or BaselineReport
         For ``single-pd`` the transfer function is the single PD loop's and the
-        paper-Jacobian fields are ``None``.
+        paper-Jacobian fields are ``None``. A classical baseline's spec (``LQRSpec`` …)
+        gives :func:`flexjoint.analysis.analyze_baseline`'s report (Theorem 1's ``L``
+        does not apply to it and must be zero).
     """
+    from .baselines import analyze_baseline, is_baseline_spec
+
+    if is_baseline_spec(spec):
+        if any(float(v) != 0.0 for v in _check_L(L)):
+            raise ConfigError(f"Theorem 1's bounds L apply to the cascaded controllers, not to {spec.name}; "
+                              "drop --bounds")
+        return analyze_baseline(spec, plant, set_point, config=config)
     try:
-        return _analyze(spec, plant, set_point, L, config=config, corners=corners)
+        return _analyze(_spec(spec), plant, set_point, L, config=config, corners=corners)
     except (OverflowError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError) as exc:
         raise ParameterError(
             f"the stability analysis overflows for these gains ({exc}); they are outside its "
@@ -408,15 +432,21 @@ def _analyze(
             "forward Euler adds growth to the lightly damped flexible mode."
         )
     crn = fuzzy_corners(spec, p, set_point, cfg.control_period, cfg.dt) if corners else ()
+    margins: LoopMargins | None
+    try:
+        margins = margins_of(lin, "zoh", cfg.control_period, cfg.dt)
+    except (ParameterError, ValueError) as exc:  # a degenerate loop python-control cannot take
+        margins = None
+        notes.append(f"Loop margins are not available for these gains ({' '.join(str(exc).split())}).")
     return StabilityReport(
         controller=spec.name, gains=spec.flat(), plant=p, set_point=float(set_point), L=l_vals,
         control_period=float(cfg.control_period), dt=float(cfg.dt), transfer_function=tf,
         paper=paper, paper_fuzzy_worst=worst, fuzzy_worst_applied=applied, linearization=lin,
-        zoh=zoh, euler=eul, corners=crn, notes=tuple(notes),
+        zoh=zoh, euler=eul, corners=crn, notes=tuple(notes), margins=margins,
     )
 
 
-def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
+def analyze_to_json(report: StabilityReport | BaselineReport) -> dict[str, Any]:
     """The ``flexjoint analyze --json`` object (SPEC.md §8), strict-JSON-safe.
 
     Keys, exactly: ``tf_num``, ``tf_den`` (highest power first, monic
@@ -430,8 +460,15 @@ def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
     ``e3' = e4``), ``true_e3_row`` (the true ``e3'`` row of the error Jacobian),
     ``true_error_jacobian_eigs`` (its eigenvalues), ``continuous_equivalent_zoh`` and
     ``continuous_equivalent_euler`` (``log(z)/Tc`` of each map), ``locally_stable``
-    (Euler spectral radius < 1) and ``notes``.
+    (Euler spectral radius < 1), ``notes`` and ``margins_zoh`` (gain and phase margins of the
+    loop broken at the plant input, :class:`~flexjoint.analysis.LoopMargins`).
+
+    A :class:`~flexjoint.analysis.BaselineReport` gives its own object
+    (:meth:`BaselineReport.to_json`: the same first nine keys, ``null`` where they do
+    not apply).
     """
+    if isinstance(report, BaselineReport):
+        return report.to_json()
     if not isinstance(report, StabilityReport):
         raise ConfigError(f"expected a StabilityReport, got {type(report).__name__}")
     out = {
@@ -456,5 +493,6 @@ def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
         "continuous_equivalent_euler": jsonable(report.euler.continuous_equivalent),
         "locally_stable": report.locally_stable,
         "notes": list(report.notes),
+        "margins_zoh": None if report.margins is None else report.margins.to_dict(),
     }
     return out
