@@ -104,7 +104,7 @@ def _gains_file(tmp: Path, text: str | bytes) -> Path:
 API_BAD: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     # names
     ("unknown-controller-spec", lambda t: ControllerSpec("pid"), ConfigError, "unknown controller 'pid'"),
-    ("unknown-controller-load", lambda t: load_gains("paper", "lqr"), ConfigError, "choose one of"),
+    ("unknown-controller-load", lambda t: load_gains("paper", "mpc"), ConfigError, "choose one of"),
     ("unknown-reference", lambda t: simulate(PD, reference="triangle"), ConfigError, "unknown reference"),
     ("unknown-disturbance", lambda t: simulate(PD, disturbance="gauss"), ConfigError, "unknown disturbance"),
     ("unknown-integrator", lambda t: SimConfig(integrator="rk45"), ConfigError, "unknown integrator"),
@@ -190,7 +190,7 @@ API_BAD: list[tuple[str, Callable[[Path], Any], type[Exception], str]] = [
     ("study-noise", lambda t: _study(None, noise="pink"), ConfigError, "unknown noise mode"),
     ("study-path-directory", lambda t: _study(t), StudyError, "is a directory"),
     ("study-not-sqlite", lambda t: _study(_gains_file(t, PDPD_TOML)), StudyError, "not a flexjoint study"),
-    ("space-unknown-controller", lambda t: _tuning().default_space("lqr"), ConfigError, "unknown controller"),
+    ("space-unknown-controller", lambda t: _tuning().default_space("mpc"), ConfigError, "unknown controller"),
     ("space-reversed-bounds", lambda t: _tuning().default_space("pd-pd").with_bounds({"kp1": (5.0, 1.0)}),
      ConfigError, "lower < upper"),
     ("load-study-missing", lambda t: _tuning().load_study(t / "none.db"), StudyError, "not found"),

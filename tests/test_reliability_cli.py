@@ -168,7 +168,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("sim-bad-gains-no-output-dir", ["simulate", "--gains", "{d}/malformed.toml", "--output", "{d}/new_run"],
      "not valid TOML"),
     # ---- analyze
-    ("ana-controller", ["analyze", "--controller", "lqr"], "invalid choice: 'lqr'"),
+    ("ana-controller", ["analyze", "--controller", "mpc"], "invalid choice: 'mpc'"),
     ("ana-gains-missing", ["analyze", "--gains", "{d}/missing.toml"], "not found"),
     ("ana-gains-malformed", ["analyze", "--gains", "{d}/malformed.toml"], "not valid TOML"),
     ("ana-gains-unknown-key", ["analyze", "--gains", "{d}/unknown_key.toml"], "unknown key(s) 'ki'"),

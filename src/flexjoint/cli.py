@@ -93,16 +93,21 @@ def prepare_output_dir(path: str | Path, files: Sequence[str] = ()) -> Path:
     return out
 
 
+#: ``--gains`` help of ``simulate`` and ``analyze``.
+GAINS_HELP = ("gains: 'paper' (the paper's tuned values; for a classical baseline its documented "
+              "defaults, as 'default') or a TOML gains file")
+
+
 def _add_simulate(sub: Any) -> None:
     from ._cliargs import DefaultsHelpFormatter, add_disturbance_arguments, add_reference_arguments
-    from .controllers import CONTROLLERS
+    from .families import controller_names
     from .kernel import INTEGRATORS
 
     p = sub.add_parser("simulate", help="simulate one episode", description="Simulate one episode.",
                        formatter_class=DefaultsHelpFormatter)
-    p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS, help="controller")
-    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|FILE.toml",
-                   help="gains: 'paper' (the paper's tuned values) or a TOML gains file")
+    p.add_argument("--controller", default="fuzzy-fuzzy", choices=controller_names(), help="controller")
+    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|default|FILE.toml",
+                   help=GAINS_HELP)
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     add_reference_arguments(p, switch_follows_duration=True)
@@ -179,14 +184,14 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 def _add_analyze(sub: Any) -> None:
     from ._cliargs import DefaultsHelpFormatter
-    from .controllers import CONTROLLERS
+    from .families import controller_names
 
     p = sub.add_parser("analyze", help="stability analysis",
-                       description="Transfer function, paper Jacobian, true sampled-data loop.",
+                       description="Transfer function, paper Jacobian, true sampled-data loop, margins.",
                        formatter_class=DefaultsHelpFormatter)
-    p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS, help="controller")
-    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|FILE.toml",
-                   help="gains: 'paper' (the paper's tuned values) or a TOML gains file")
+    p.add_argument("--controller", default="pd-pd", choices=controller_names(), help="controller")
+    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|default|FILE.toml",
+                   help=GAINS_HELP)
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--set-point", type=float, default=1.0, help="link-angle set point, rad")

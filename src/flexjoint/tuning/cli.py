@@ -31,12 +31,12 @@ __all__ = ["add_tune_arguments", "main", "run_tune"]
 def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``tune`` options to ``parser``."""
     from .._cliargs import add_disturbance_arguments, add_reference_arguments
-    from ..controllers import CONTROLLERS
+    from ..families import controller_names
     from .objective import NOISE_MODES
     from .tuners import DEFAULT_TUNER, available_tuners
 
     p = parser
-    p.add_argument("--controller", required=True, choices=CONTROLLERS, help="controller to tune")
+    p.add_argument("--controller", required=True, choices=controller_names(), help="controller to tune")
     p.add_argument("--study", type=path_arg, required=True, metavar="PATH",
                    help="SQLite study file; an existing study there is resumed")
     p.add_argument("--budget", type=int, default=150, help="episodes in total")
@@ -134,7 +134,7 @@ def run_tune(args: argparse.Namespace) -> int:
     from .._output import OutputFiles
     from ..controllers import load_gains
     from ..plant import load_plant
-    from .space import STAGE1_GAINS, SearchSpace, default_space
+    from .space import STAGE1_GAINS, SearchSpace, controller_parameters, default_space
     from .study import Study, StudyVersionWarning
 
     if args.export_timing and args.export is None:
@@ -144,8 +144,8 @@ def run_tune(args: argparse.Namespace) -> int:
     space = (SearchSpace.from_toml(args.space, controller) if args.space
              else default_space(controller))
     if args.fix_gains is not None:
-        if controller == "single-pd":
-            raise ConfigError("--fix-gains fixes kp1, kd1, kp2, kd2; single-pd has none of them")
+        if not set(STAGE1_GAINS) <= set(controller_parameters(controller)):
+            raise ConfigError(f"--fix-gains fixes kp1, kd1, kp2, kd2; {controller} has none of them")
         spec = load_gains(args.fix_gains, "pd-pd")
         space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
     plant = load_plant(args.plant)

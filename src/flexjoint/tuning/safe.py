@@ -280,10 +280,11 @@ class SafeBOTuner(Tuner):
         horizon = self.options["horizon"]
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
             raise ConfigError(f"safe-bo horizon must be a positive integer, got {horizon!r}")
-        from ..controllers import GAIN_FIELDS
-
         self._margin = margin
-        self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
+        # Family-aware (classical baselines, docs/baselines.md): the free parameters' columns in the
+        # family's packed layout; is_stable_batch passes non-cascade controllers to
+        # flexjoint.analysis.family_spectral_radius_batch.
+        self._free = np.array([space.parameter_names.index(n) for n in space.names], dtype=np.int64)
         self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
         self._context: dict[str, Any] = {}
         self._engine = SafeBayesTuner(

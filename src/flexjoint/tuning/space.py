@@ -1,9 +1,12 @@
 """Search spaces (SPEC.md §5): which gains a study tunes, over which box, and which are fixed.
 
 A :class:`SearchSpace` names a controller, the **free** parameters with their bounds
-(``lower < upper``) and the **fixed** parameters with their values. Parameter names are
-:data:`flexjoint.controllers.GAIN_FIELDS` names (``kp1``, ``flr1_kp_l``, …); together the
-free and fixed parameters must be exactly the gains the controller uses.
+(``lower < upper``) and the **fixed** parameters with their values. Parameter names are the
+controller family's packed names: :data:`flexjoint.controllers.GAIN_FIELDS` names (``kp1``,
+``flr1_kp_l``, …) for the paper's controllers, the family's ``param_names`` for the others
+(``log10_q1`` … of ``lqr``, ``omega1`` … of ``feedback-linearization``, ``kp_s, kd_s, kv``
+of ``composite``: docs/baselines.md); together the free and fixed parameters must be
+exactly the parameters the controller uses.
 
 Defaults (:func:`default_space`), from SPEC.md §5:
 
@@ -19,6 +22,9 @@ parameter                    default box          note
 ``kp``                       [0, 150]             single PD
 ``kd``                       [0, 30]              single PD
 ===========================  ===================  =========================================
+
+The classical baselines' default boxes (and the parameters they hold fixed) come from their
+families (``ControllerFamily.search_bounds``, ``search_fixed``; docs/baselines.md).
 
 Examples
 --------
@@ -43,8 +49,9 @@ import tomllib
 from numpy.typing import NDArray
 
 from .._validate import as_real, check_keys
-from ..controllers import GAIN_FIELDS, ControllerSpec, controller_mode
+from ..controllers import CASCADE, GAIN_FIELDS, ControllerSpec
 from ..errors import ConfigError
+from ..families import ControllerFamily, controller_family
 
 __all__ = [
     "DEFAULT_BOUNDS",
@@ -79,18 +86,30 @@ STAGE1_GAINS: tuple[str, ...] = ("kp1", "kd1", "kp2", "kd2")
 
 
 def controller_parameters(controller: str) -> tuple[str, ...]:
-    """The :data:`GAIN_FIELDS` names a controller uses, in :data:`GAIN_FIELDS` order.
+    """The parameter names a controller uses, in its family's packed order.
+
+    The paper's controllers: :data:`GAIN_FIELDS` names; another family (the classical
+    baselines): all its ``param_names``.
 
     Examples
     --------
     >>> controller_parameters("fuzzy-pd")
     ('kp1', 'kd1', 'kp2', 'kd2', 'flr1_kp_l', 'flr1_kp_u', 'flr1_kd_l', 'flr1_kd_u')
+    >>> controller_parameters("feedback-linearization")
+    ('omega1', 'zeta1', 'omega2', 'zeta2')
     """
-    return ControllerSpec.flat_fields(controller)
+    family = controller_family(controller)
+    if family is CASCADE:
+        return ControllerSpec.flat_fields(controller)
+    return tuple(family.param_names)
 
 
-def _ordered(names: Sequence[str] | Mapping[str, Any]) -> list[str]:
-    return [n for n in GAIN_FIELDS if n in names]
+def _family(controller: str) -> ControllerFamily:
+    return controller_family(controller)
+
+
+def _ordered(names: Sequence[str] | Mapping[str, Any], order: Sequence[str] = GAIN_FIELDS) -> list[str]:
+    return [n for n in order if n in names]
 
 
 @dataclass(frozen=True)
@@ -100,7 +119,7 @@ class SearchSpace:
     Parameters
     ----------
     controller : str
-        One of :data:`flexjoint.controllers.CONTROLLERS`.
+        A registered controller (:func:`flexjoint.families.controller_names`).
     bounds : mapping of str to (float, float)
         Free parameters and their ``(lower, upper)`` bounds, ``lower < upper``, finite.
     fixed : mapping of str to float, optional
@@ -114,8 +133,8 @@ class SearchSpace:
 
     Notes
     -----
-    Free parameters are kept in :data:`GAIN_FIELDS` order whatever order they are given
-    in; tuners see them in that order.
+    Free parameters are kept in the family's packed order (:data:`GAIN_FIELDS` for the
+    paper's controllers) whatever order they are given in; tuners see them in that order.
     """
 
     controller: str
@@ -123,12 +142,12 @@ class SearchSpace:
     fixed: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        controller_mode(self.controller)
+        order = self.parameter_names
         if not isinstance(self.bounds, Mapping) or not isinstance(self.fixed, Mapping):
             raise ConfigError("search space bounds and fixed values must be mappings of names")
         used = controller_parameters(self.controller)
         for where, names in (("bounds", self.bounds), ("fixed parameters", self.fixed)):
-            unknown = [n for n in names if n not in GAIN_FIELDS]
+            unknown = [n for n in names if n not in order]
             if unknown:
                 raise ConfigError(
                     f"unknown parameter(s) {', '.join(map(repr, unknown))} in search-space {where}; "
@@ -151,7 +170,7 @@ class SearchSpace:
         if not self.bounds:
             raise ConfigError("the search space has no free parameter; leave at least one unfixed")
         bounds: dict[str, tuple[float, float]] = {}
-        for n in _ordered(self.bounds):
+        for n in _ordered(self.bounds, order):
             pair = self.bounds[n]
             if not isinstance(pair, (list, tuple, np.ndarray)) or len(pair) != 2:
                 raise ConfigError(f"bounds of {n} must be a pair [lower, upper], got {pair!r}")
@@ -163,14 +182,27 @@ class SearchSpace:
                     "to hold a parameter at one value, fix it instead"
                 )
             bounds[n] = (lo, hi)
-        fixed = {n: as_real(f"fixed value of {n}", self.fixed[n]) for n in _ordered(self.fixed)}
+        fixed = {n: as_real(f"fixed value of {n}", self.fixed[n]) for n in _ordered(self.fixed, order)}
         object.__setattr__(self, "bounds", bounds)
         object.__setattr__(self, "fixed", fixed)
 
     # ----------------------------------------------------------------- views
     @property
+    def family(self) -> ControllerFamily:
+        """The controller's family (:class:`flexjoint.families.ControllerFamily`)."""
+        return _family(self.controller)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The family's packed parameter names: the columns of :meth:`gains_array`.
+
+        :data:`GAIN_FIELDS` for the paper's controllers, the family's ``param_names`` otherwise.
+        """
+        return tuple(self.family.param_names)
+
+    @property
     def names(self) -> tuple[str, ...]:
-        """Free parameter names, in :data:`GAIN_FIELDS` order."""
+        """Free parameter names, in the family's packed order (:data:`GAIN_FIELDS` for the paper's)."""
         return tuple(self.bounds)
 
     @property
@@ -219,30 +251,44 @@ class SearchSpace:
         return {n: float(v) for n, v in zip(self.bounds, vals, strict=True)}
 
     def full(self, params: Mapping[str, float]) -> dict[str, float]:
-        """Free and fixed parameters together, in :data:`GAIN_FIELDS` order."""
+        """Free and fixed parameters together, in the family's packed order."""
         merged = {**self.fixed, **self.check_params(params)}
-        return {n: merged[n] for n in _ordered(merged)}
+        return {n: merged[n] for n in _ordered(merged, self.parameter_names)}
 
-    def spec(self, params: Mapping[str, float]) -> ControllerSpec:
-        """The :class:`~flexjoint.controllers.ControllerSpec` of a parameter set."""
-        return ControllerSpec.from_flat(self.controller, self.full(params))
+    def spec(self, params: Mapping[str, float]) -> Any:
+        """The controller object of a parameter set.
+
+        A :class:`~flexjoint.controllers.ControllerSpec` for the paper's controllers, the
+        family's spec otherwise (e.g. :class:`flexjoint.baselines.LQRSpec`).
+        """
+        family = self.family
+        if family is CASCADE:
+            return ControllerSpec.from_flat(self.controller, self.full(params))
+        if family.unpack is None:
+            raise ConfigError(f"controller family {family.name!r} cannot build its controller objects")
+        return family.unpack(self.controller, self.gains_array([params])[0])
 
     def gains_array(self, params_list: Sequence[Mapping[str, float]]) -> NDArray[np.float64]:
-        """Packed kernel gains, shape ``(B, 14)``, unused slots 0."""
-        out = np.zeros((len(params_list), len(GAIN_FIELDS)), dtype=np.float64)
-        index = {n: i for i, n in enumerate(GAIN_FIELDS)}
+        """Packed kernel parameters, shape ``(B, P)`` in :attr:`parameter_names` order, unused slots 0.
+
+        ``P = 14`` (:data:`GAIN_FIELDS`) for the paper's controllers.
+        """
+        order = self.parameter_names
+        out = np.zeros((len(params_list), len(order)), dtype=np.float64)
+        index = {n: i for i, n in enumerate(order)}
         for b, params in enumerate(params_list):
             for n, v in self.full(params).items():
                 out[b, index[n]] = v
         return out
 
     # ------------------------------------------------------------- variants
-    def fix(self, values: Mapping[str, float] | ControllerSpec) -> SearchSpace:
+    def fix(self, values: Mapping[str, float] | Any) -> SearchSpace:
         """A copy with ``values`` moved from the free to the fixed parameters.
 
-        A :class:`ControllerSpec` contributes only the gains this space's controller uses.
+        A controller object (:class:`ControllerSpec`, a baseline spec: anything with
+        ``flat()``) contributes only the parameters this space's controller uses.
         """
-        if isinstance(values, ControllerSpec):
+        if not isinstance(values, Mapping) and callable(getattr(values, "flat", None)):
             used = controller_parameters(self.controller)
             vals = {k: v for k, v in values.flat().items() if k in used}
         else:
@@ -331,25 +377,42 @@ class SearchSpace:
 def default_space(
     controller: str,
     *,
-    fixed: Mapping[str, float] | ControllerSpec | None = None,
+    fixed: Mapping[str, float] | Any | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
 ) -> SearchSpace:
-    """The SPEC.md §5 box of every gain ``controller`` uses.
+    """The default box of every parameter ``controller`` uses.
 
     Parameters
     ----------
     controller : str
         Controller name.
-    fixed : mapping or ControllerSpec, optional
+    fixed : mapping or controller object, optional
         Values to hold fixed (a spec contributes only the gains the controller uses).
     bounds : mapping, optional
         Boxes that replace the defaults.
 
     Notes
     -----
-    For the fuzzy variants this is the joint space of the four PD gains and the FLR
-    bounds; the paper's protocol fixes the gains first (:func:`flr_space`).
+    The paper's controllers: the SPEC.md §5 boxes (:data:`DEFAULT_BOUNDS`); for the fuzzy
+    variants this is the joint space of the four PD gains and the FLR bounds; the paper's
+    protocol fixes the gains first (:func:`flr_space`). Another family (the classical
+    baselines): its ``search_bounds``, with its ``search_fixed`` parameters held (the
+    LQR's input weight ``log10_r = 0``: only the ratio ``Q/R`` matters).
+
+    Examples
+    --------
+    >>> s = default_space("lqr")
+    >>> s.names, s.fixed
+    (('log10_q1', 'log10_q2', 'log10_q3', 'log10_q4'), {'log10_r': 0.0})
     """
+    family = controller_family(controller)
+    if family is not CASCADE:
+        space = SearchSpace(controller, dict(family.search_bounds), dict(family.search_fixed))
+        if bounds:
+            space = space.with_bounds(bounds)
+        if fixed is not None:
+            space = space.fix(fixed)
+        return space
     names = controller_parameters(controller)
     space = SearchSpace(controller, {n: DEFAULT_BOUNDS[n] for n in names})
     if bounds:
