@@ -16,6 +16,7 @@ EXAMPLES = ROOT / "examples"
 CASES: dict[str, tuple[list[str], list[str]]] = {
     "quickstart.py": (["--reference", "sine"], ["quickstart.png"]),
     "batch_sweep.py": (["--points", "5", "--seeds", "2"], []),
+    "baselines.py": (["--no-sampling"], []),
     "gym_rollout.py": (
         ["--episodes", "1", "--disturbance", "none"], ["gym_rollout.png", "gym_frame.png"]
     ),
