@@ -500,3 +500,15 @@ def test_bad_baseline_gains_file_is_one_line_exit_2(capsys, tmp_path):
     assert main(["simulate", "--controller", "feedback-linearization", "--gains", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("flexjoint: error:") and "omega1" in err and "\n" not in err
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(-1.5, 1.5), st.sampled_from(BASELINES), st.floats(0.5, 2.0))
+def test_every_law_holds_the_equilibrium_with_the_exact_model(r, name, scale):
+    """At x*(r), with a constant reference r, each law commands the holding torque m g l cos r."""
+    spec = default_spec(name)
+    spec = spec.with_flat(**{k: (v * scale if name != "lqr" else v + scale - 1.0) for k, v in spec.flat().items()})
+    p = PlantParams(**OTHER)
+    x_eq = (r, 0.0, r + p.mgl * math.cos(r) / p.k, 0.0)
+    u, _ = law_output(spec, x_eq, r, p)
+    assert u == pytest.approx(p.mgl * math.cos(r), rel=1e-9, abs=1e-9)
