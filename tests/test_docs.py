@@ -34,13 +34,30 @@ def _blocks(lang: str | None = None) -> list[tuple[Path, str, str]]:
     return out
 
 
+#: Optional third-party packages a snippet may need (the test is skipped without them).
+OPTIONAL = {"stable_baselines3", "torch", "dask_jobqueue", "dask", "distributed", "pandas", "pyarrow", "cvxpy",
+            "clarabel", "optuna", "selenium", "dash", "panel", "bokeh", "pyit2fls"}
+
+
+def _import(name: str) -> object:
+    """Import ``name``; skip the test when an optional third-party package it needs is missing."""
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.split(".")[0] in OPTIONAL:
+            pytest.skip(f"optional package {exc.name} not installed")
+        raise
+
+
 def _resolve(dotted: str) -> object:
     """Import the longest module prefix of ``dotted`` and get the rest as attributes."""
     parts = dotted.split(".")
     for i in range(len(parts), 0, -1):
         try:
             obj: object = importlib.import_module(".".join(parts[:i]))
-        except ModuleNotFoundError:
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.split(".")[0] in OPTIONAL:
+                return None  # cited name lives in a module that needs an optional package
             continue
         for attr in parts[i:]:
             obj = getattr(obj, attr)
@@ -58,12 +75,12 @@ def test_snippet_imports_resolve(path: Path, body: str) -> None:
     tree = ast.parse(body)
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.module:
-            module = importlib.import_module(node.module)
+            module = _import(node.module)
             for alias in node.names:
                 assert hasattr(module, alias.name), f"{path.name}: {node.module} has no {alias.name}"
         elif isinstance(node, ast.Import):
             for alias in node.names:
-                importlib.import_module(alias.name)
+                _import(alias.name)
 
 
 def test_cited_flexjoint_names_exist() -> None:

@@ -17,6 +17,7 @@ CASES: dict[str, tuple[list[str], list[str]]] = {
     "quickstart.py": (["--reference", "sine"], ["quickstart.png"]),
     "batch_sweep.py": (["--points", "5", "--seeds", "2"], []),
     "user_law.py": (["--episodes", "20"], []),
+    "baselines.py": (["--no-sampling"], []),
     "gym_rollout.py": (
         ["--episodes", "1", "--disturbance", "none"], ["gym_rollout.png", "gym_frame.png"]
     ),
