@@ -416,26 +416,32 @@ def scenario_table() -> dict[str, Scenario]:
     """The named scenarios, in :data:`SCENARIOS` order (the one place their values live).
 
     ``easy``, ``medium`` and ``hard`` rise together in plant spread (±10/20/30 % on
-    ``m, l, I_l, I_m, k, mu``), sensor noise, encoder resolution (14/12/10 bits per
-    revolution), input delay (0/1/2 control periods) and torque limit (300/250/200 N·m), all
-    with the paper's uniform ±10 rad/s² disturbance. The single-effect scenarios isolate
-    one effect each at its ``medium`` level; ``mismatch`` gives the controller a model with
-    the link mass and motor inertia 20 % high and the link inertia and stiffness 20 % low.
+    ``m, l, I_l, I_m, k, mu``), sensor noise (1/2/5 mrad on the angles, 10/20/50 mrad/s on
+    the velocities), encoder resolution (14/12/10 bits per revolution) and torque limit
+    (100/50/30 N·m), all with the paper's uniform ±10 rad/s² disturbance. They carry no
+    input delay: the smallest delay the loop can have, one 50 ms control period,
+    destabilizes every controller of the paper tuned on the ideal machine, so a tier with it
+    would only repeat the ``delay`` scenario. The single-effect scenarios isolate one
+    effect each, without disturbance: ``torque-limit`` (50 N·m), ``noise`` (the ``medium``
+    noise and encoder), ``delay`` (one control period), ``mismatch`` (a controller model
+    with the link mass and motor inertia 20 % high, the link inertia and stiffness 20 %
+    low) and ``randomized`` (±20 % plant spread). docs/scenarios.md tabulates every value.
     """
     uniform = Disturbance("uniform")
     noise = {"easy": (1e-3, 1e-2, 1e-3, 1e-2), "medium": (2e-3, 2e-2, 2e-3, 2e-2),
              "hard": (5e-3, 5e-2, 5e-3, 5e-2)}
+    limit = {"easy": 100.0, "medium": 50.0, "hard": 30.0}
     mismatch = {"m": 1.2, "I_l": 0.8, "I_m": 1.2, "k": 0.8}
     return {
         "nominal": IDEAL,
         "uniform": Scenario(name="uniform", disturbance=uniform),
         "easy": Scenario(name="easy", randomize=Randomization.percent(10), sensor_noise=noise["easy"],
-                         quantization=_ENC[14], torque_limit=300.0, disturbance=uniform),
+                         quantization=_ENC[14], torque_limit=limit["easy"], disturbance=uniform),
         "medium": Scenario(name="medium", randomize=Randomization.percent(20), sensor_noise=noise["medium"],
-                           quantization=_ENC[12], delay=1, torque_limit=250.0, disturbance=uniform),
+                           quantization=_ENC[12], torque_limit=limit["medium"], disturbance=uniform),
         "hard": Scenario(name="hard", randomize=Randomization.percent(30), sensor_noise=noise["hard"],
-                         quantization=_ENC[10], delay=2, torque_limit=200.0, disturbance=uniform),
-        "torque-limit": Scenario(name="torque-limit", torque_limit=250.0),
+                         quantization=_ENC[10], torque_limit=limit["hard"], disturbance=uniform),
+        "torque-limit": Scenario(name="torque-limit", torque_limit=limit["medium"]),
         "noise": Scenario(name="noise", sensor_noise=noise["medium"], quantization=_ENC[12]),
         "delay": Scenario(name="delay", delay=1),
         "mismatch": Scenario(name="mismatch", model_scale=mismatch),
