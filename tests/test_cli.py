@@ -178,7 +178,7 @@ def _subparser(name: str) -> argparse.ArgumentParser:
     return sub.choices[name]
 
 
-@pytest.mark.parametrize("command", ["simulate", "analyze", "tune", "reproduce"])
+@pytest.mark.parametrize("command", ["simulate", "analyze", "tune", "reproduce", "benchmark"])
 def test_help_shows_every_default(command: str) -> None:
     parser = _subparser(command)
     formatter = parser._get_formatter()

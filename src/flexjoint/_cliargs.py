@@ -6,6 +6,10 @@
   ``--ref-switch-time``, ``--ref-period``.
 * :func:`add_disturbance_arguments` / :func:`disturbance_from_args` — ``--disturbance``,
   ``--amplitude`` (the disturbance's), ``--redraw``.
+* :func:`add_scenario_arguments` / :func:`scenario_from_args` — the real-machine options
+  ``--scenario``, ``--torque-limit``, ``--slew-limit``, ``--sensor-noise``,
+  ``--quantization``, ``--delay``, ``--model-plant``, ``--randomize`` (docs/scenarios.md),
+  shared by ``simulate``, ``tune`` and ``benchmark``.
 
 Options that do not apply to the chosen reference or disturbance are refused rather than
 silently ignored.
@@ -18,14 +22,18 @@ import math
 from dataclasses import fields
 from typing import Any
 
+from ._validate import path_arg
 from .errors import ConfigError
 
 __all__ = [
+    "SCENARIO_OPTIONS",
     "DefaultsHelpFormatter",
     "add_disturbance_arguments",
     "add_reference_arguments",
+    "add_scenario_arguments",
     "disturbance_from_args",
     "reference_from_args",
+    "scenario_from_args",
 ]
 
 
@@ -132,36 +140,167 @@ def reference_from_args(args: argparse.Namespace, *, duration: float | None = No
 
 
 def add_disturbance_arguments(p: argparse.ArgumentParser, *, what: str = "") -> None:
-    """Add ``--disturbance``, ``--amplitude`` and ``--redraw`` to ``p``."""
+    """Add ``--disturbance``, ``--amplitude`` and ``--redraw`` to ``p``.
+
+    Their stored defaults are ``None`` so that a ``--scenario`` tier's disturbance applies
+    when they are not given (:func:`disturbance_from_args`).
+    """
     from .disturbances import DISTURBANCES, Disturbance
 
     amp = next(f.default for f in fields(Disturbance) if f.name == "amplitude")
-    p.add_argument("--disturbance", default="none", choices=DISTURBANCES,
-                   help=f"disturbance{what} (the paper's: uniform)")
+    p.add_argument("--disturbance", default=None, choices=DISTURBANCES,
+                   help=f"disturbance{what} (the paper's: uniform) (default: none, or the --scenario's)")
     p.add_argument("--amplitude", type=float, default=None, metavar="A",
-                   help=f"disturbance amplitude A, rad/s² (default: {amp:g}); needs a --disturbance other "
-                        "than none (the reference's is --ref-amplitude)")
-    p.add_argument("--redraw", default="euler", choices=("euler", "control"),
-                   help="uniform disturbance: redraw every Euler step or every control step")
+                   help=f"disturbance amplitude A, rad/s² (default: {amp:g}, or the --scenario's); needs a "
+                        "--disturbance other than none (the reference's is --ref-amplitude)")
+    p.add_argument("--redraw", default=None, choices=("euler", "control"),
+                   help="uniform disturbance: redraw every Euler step or every control step "
+                        "(default: euler, or the --scenario's)")
 
 
-def disturbance_from_args(args: argparse.Namespace) -> Any:
+def disturbance_from_args(args: argparse.Namespace, scenario: Any = None) -> Any:
     """The :class:`~flexjoint.disturbances.Disturbance` the options describe.
+
+    With ``--disturbance`` the disturbance is built from the options alone. Without it, it
+    is the ``scenario``'s (a tier brings the paper's uniform disturbance; none otherwise),
+    with ``--amplitude`` and ``--redraw`` replacing its values.
 
     Raises
     ------
     ConfigError
-        ``--amplitude`` with ``--disturbance none`` (it would be ignored).
+        ``--amplitude`` with no disturbance (it would be ignored).
     """
+    from dataclasses import replace
+
     from .disturbances import Disturbance
 
-    kwargs: dict[str, Any] = {"kind": args.disturbance, "redraw": args.redraw}
+    base = getattr(scenario, "disturbance", None)
+    if args.disturbance is not None or base is None:
+        base = Disturbance(kind=args.disturbance or "none")
+    changes: dict[str, Any] = {}
+    if args.redraw is not None:
+        changes["redraw"] = args.redraw
     if args.amplitude is not None:
-        if args.disturbance == "none":
+        if base.kind == "none":
             raise ConfigError(
                 "--amplitude sets the disturbance amplitude, but --disturbance is none; add "
                 "--disturbance uniform (or step, sine, pulse), or drop --amplitude "
                 "(the reference amplitude is --ref-amplitude)"
             )
-        kwargs["amplitude"] = args.amplitude
-    return Disturbance(**kwargs)
+        changes["amplitude"] = args.amplitude
+    return replace(base, **changes) if changes else base
+
+
+#: The real-machine options of :func:`add_scenario_arguments`, in ``--help`` order.
+SCENARIO_OPTIONS: tuple[str, ...] = (
+    "--scenario", "--torque-limit", "--slew-limit", "--sensor-noise", "--quantization", "--delay",
+    "--model-plant", "--randomize",
+)
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser, *, what: str = "") -> None:
+    """Add the real-machine options (docs/scenarios.md) to ``p`` as one option group.
+
+    ``--scenario NAME`` starts from a named scenario (:func:`flexjoint.scenarios.scenario_table`);
+    every other option given replaces that one value of it (the rule is stated in ``--help``).
+    ``what`` ends the group's description (e.g. where the scenario applies).
+    """
+    from .scenarios import SCENARIOS
+
+    g = p.add_argument_group(
+        "real-machine scenario (docs/scenarios.md)",
+        "Effects of a real machine, all off by default. --scenario starts from a named scenario; each "
+        "option below that is given replaces that one value of it (e.g. --scenario hard --torque-limit inf "
+        f"is the hard tier without its torque limit).{what}",
+    )
+    g.add_argument("--scenario", default=None, choices=SCENARIOS, metavar="NAME",
+                   help=f"named scenario: {', '.join(SCENARIOS)} (default: nominal, the ideal machine)")
+    g.add_argument("--torque-limit", type=float, default=None, metavar="NM",
+                   help="actuator saturation |u| <= NM of the applied torque, N·m, > 0; 'inf' for none "
+                        "(default: the scenario's, none)")
+    g.add_argument("--slew-limit", type=float, default=None, metavar="NMS",
+                   help="slew-rate limit |du/dt| <= NMS of the applied torque, N·m/s, > 0; 'inf' for none "
+                        "(default: the scenario's, none)")
+    g.add_argument("--sensor-noise", type=float, nargs=4, default=None, metavar=("S1", "S2", "S3", "S4"),
+                   help="standard deviations of the Gaussian noise on the measured x1, x2, x3, x4 "
+                        "(rad, rad/s, rad, rad/s), >= 0, from the episode's own noise stream "
+                        "(default: the scenario's, 0 0 0 0)")
+    g.add_argument("--quantization", type=float, default=None, metavar="RAD",
+                   help="encoder resolution of the measured angles x1, x3, rad, >= 0; 0 for none "
+                        "(default: the scenario's, 0)")
+    g.add_argument("--delay", type=int, default=None, metavar="N",
+                   help="input delay, whole control periods >= 0, shorter than the episode "
+                        "(default: the scenario's, 0)")
+    g.add_argument("--model-plant", type=path_arg, default=None, metavar="paper|FILE.toml",
+                   help="the controller's own plant model (model mismatch): 'paper' or a TOML file in the "
+                        "--plant layout (any of g, m, l, I_l, I_m, k, mu; missing keys take the paper's "
+                        "values, unknown keys are an error) (default: the scenario's, the simulated "
+                        "plant's nominal parameters)")
+    g.add_argument("--randomize", default=None, metavar="PCT|FILE.toml",
+                   help="draw each episode's true plant around the nominal one: uniform ±PCT %% on m, l, "
+                        "I_l, I_m, k, mu, or per-parameter distributions in a TOML file; the controller "
+                        "keeps the nominal model (default: the scenario's, none)")
+
+
+def _naming(option: str, call: Any, *args: Any) -> Any:
+    """``call(*args)``, with a flexjoint error's message prefixed by ``option`` unless it names it."""
+    from .errors import FlexjointError
+
+    try:
+        return call(*args)
+    except FlexjointError as exc:
+        text = " ".join(str(exc).split())
+        if option in text:
+            raise
+        raise type(exc)(f"{option}: {text}") from None
+
+
+def scenario_from_args(args: argparse.Namespace, config: Any = None) -> Any:
+    """The :class:`~flexjoint.scenarios.Scenario` the real-machine options describe.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed options of :func:`add_scenario_arguments`.
+    config : SimConfig, optional
+        The episode's time grid: a ``--delay`` must be shorter than the episode.
+
+    Returns
+    -------
+    Scenario
+        The ``--scenario`` preset (the ideal machine without one) with every given option
+        replacing its value; named ``custom`` (or ``<preset>+custom``) when an option changed it.
+
+    Raises
+    ------
+    ConfigError, ParameterError
+        For a bad value, with one message naming the option.
+    """
+    from .plant import load_plant
+    from .scenarios import IDEAL, Randomization, Scenario
+
+    base = IDEAL if args.scenario is None else _naming("--scenario", Scenario.preset, args.scenario)
+    changes: dict[str, Any] = {}
+    for option in ("--torque-limit", "--slew-limit", "--quantization", "--delay"):
+        value = getattr(args, _dest(option))
+        if value is not None:
+            changes[_dest(option)] = value
+    if args.sensor_noise is not None:
+        changes["sensor_noise"] = tuple(args.sensor_noise)
+    if args.model_plant is not None:
+        changes["model_plant"] = _naming("--model-plant", load_plant, args.model_plant)
+        changes["model_scale"] = None
+    if args.randomize is not None:
+        changes["randomize"] = _naming("--randomize", Randomization.from_name, args.randomize)
+    scen = base
+    for field_name, value in changes.items():  # one at a time, so a bad value names its own option
+        option = "--model-plant" if field_name == "model_scale" else "--" + field_name.replace("_", "-")
+        scen = _naming(option, lambda s=scen, f=field_name, v=value: s.replace(**{f: v}))
+    if changes:
+        scen = scen.replace(name="custom" if base.name == "nominal" else f"{base.name}+custom")
+    if config is not None and scen.delay >= config.n_control:
+        raise ConfigError(
+            f"--delay {scen.delay} is not shorter than the episode ({config.n_control} control periods of "
+            f"{config.control_period:g} s); give a smaller --delay or a longer --duration"
+        )
+    return scen

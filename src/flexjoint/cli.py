@@ -1,6 +1,6 @@
 """Command-line interface (SPEC.md §8).
 
-``flexjoint simulate | analyze | tune | reproduce``. ``--json`` prints one strict JSON
+``flexjoint simulate | analyze | tune | reproduce | benchmark``. ``--json`` prints one strict JSON
 object on standard output and nothing else there. Every deliberate error
 (:class:`flexjoint.errors.FlexjointError`) and every usage error prints one line
 ``flexjoint: error: …`` on standard error and exits with status 2.
@@ -94,7 +94,12 @@ def prepare_output_dir(path: str | Path, files: Sequence[str] = ()) -> Path:
 
 
 def _add_simulate(sub: Any) -> None:
-    from ._cliargs import DefaultsHelpFormatter, add_disturbance_arguments, add_reference_arguments
+    from ._cliargs import (
+        DefaultsHelpFormatter,
+        add_disturbance_arguments,
+        add_reference_arguments,
+        add_scenario_arguments,
+    )
     from .controllers import CONTROLLERS
     from .kernel import INTEGRATORS
 
@@ -107,7 +112,9 @@ def _add_simulate(sub: Any) -> None:
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     add_reference_arguments(p, switch_follows_duration=True)
     add_disturbance_arguments(p)
-    p.add_argument("--seed", type=int, default=0, help="disturbance seed, 0 … 2**63-1")
+    p.add_argument("--seed", type=int, default=0,
+                   help="episode seed, 0 … 2**63-1: the disturbance, the sensor noise and a --randomize plant "
+                        "draw from it (each its own stream)")
     p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
                    help="euler (the paper's forward Euler), rk4, or exact (exact zero-order hold)")
     p.add_argument("--dt", type=float, default=0.005, help="Euler (integration) step, s")
@@ -120,24 +127,27 @@ def _add_simulate(sub: Any) -> None:
                         "trajectory.png and trajectory.svg into DIR, then manifest.json (written last: "
                         "the set is complete when it is there) (default: write no files)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_scenario_arguments(p, what=" With --randomize the episode's plant is drawn from --seed.")
     p.set_defaults(func=_run_simulate)
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    from ._cliargs import disturbance_from_args, reference_from_args
+    from ._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
     from ._output import MANIFEST, OutputSet
     from .controllers import load_gains
     from .plant import load_plant
-    from .simulate import SimConfig, simulate
+    from .simulate import SimConfig, simulate_batch
 
     spec = load_gains(args.gains, args.controller)
     plant = load_plant(args.plant)
-    dist = disturbance_from_args(args)
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
+    scenario = scenario_from_args(args, cfg)
+    dist = disturbance_from_args(args, scenario)
     ref = reference_from_args(args, duration=cfg.duration)
-    traj = simulate(spec, plant=plant, reference=ref, disturbance=dist, seed=args.seed,
-                    x0=args.x0, config=cfg)
+    # simulate() is exactly this call without a scenario
+    traj = simulate_batch(spec, plant=plant, x0=args.x0, seeds=args.seed, reference=ref, disturbance=dist,
+                          config=cfg, record=True, parallel=False, scenario=scenario).trajectory(0)
     # Prepared only now: a rejected run leaves no folder behind.
     out = OutputSet(args.output, SIMULATE_FILES, info={"command": "simulate"}).prepare() if args.output else None
     m = traj.metrics.to_dict()
@@ -153,8 +163,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "itae": m["itae"],
         "controller": spec.name,
         "reference": args.reference,
-        "disturbance": args.disturbance,
+        "disturbance": dist.kind,
         "seed": args.seed,
+        "scenario": scenario.to_dict(),
     }
     if out is not None:
         from .plots import trajectory_figure, write_figure
@@ -162,7 +173,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
         with out:  # temporary names, then renamed into place with manifest.json last
             traj.to_csv(out.path("trajectory.csv"))
             traj.states_to_csv(out.path("states.csv"))
-            traj.to_json(out.path("run.json"))
+            run = {**traj.to_dict(), "scenario": scenario.to_dict()}
+            out.path("run.json").write_text(json.dumps(run, indent=2, allow_nan=False) + "\n", encoding="utf-8")
             out.path("gains.toml").write_text(spec.to_toml(), encoding="utf-8")
             fig = trajectory_figure(traj)
             write_figure(fig, out.path("trajectory.png"), "png")
@@ -237,6 +249,19 @@ def _add_reproduce(sub: Any) -> None:
     p.set_defaults(func=run_reproduce)
 
 
+def _add_benchmark(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
+    from .benchmark import add_benchmark_arguments, run_benchmark_cli
+
+    p = sub.add_parser("benchmark", help="every controller × every real-machine scenario (resumable)",
+                       description="Tune every controller with the same tuner and budget, evaluate it on every "
+                                   "real-machine scenario on common random numbers, and write a report "
+                                   "(docs/benchmark.md).",
+                       formatter_class=DefaultsHelpFormatter)
+    add_benchmark_arguments(p)
+    p.set_defaults(func=run_benchmark_cli)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``flexjoint`` argument parser."""
     from . import __version__
@@ -249,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_analyze(sub)
     _add_tune(sub)
     _add_reproduce(sub)
+    _add_benchmark(sub)
     return parser
 
 
@@ -267,7 +293,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         # Studies commit every finished episode, so a Ctrl-C while a study is being
         # opened or replayed (outside Study.run's own handler) loses nothing either.
-        hint = "; rerun the same command to resume" if command in ("tune", "reproduce") else ""
+        hint = "; rerun the same command to resume" if command in ("tune", "reproduce", "benchmark") else ""
         print(f"flexjoint: interrupted{hint}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # pragma: no cover - e.g. `flexjoint ... | head`
