@@ -47,3 +47,69 @@ def test_repeats_average_and_uniform_noise_depends_on_seed():
     assert obj.evaluate(p, [1]).cost == a.costs[0]
     many = obj.evaluate_many([p, p], [[1], [2]])
     assert [m.cost for m in many] == [a.costs[0], a.costs[1]]
+
+
+# ---- robust objective: scenarios, plant ensembles, common random numbers, CVaR ----------------
+
+def _free(space, spec):
+    return {k: v for k, v in spec.flat().items() if k in space.names}
+
+
+def test_robust_objective_scores_the_drawn_plants_with_common_random_numbers():
+    """Every candidate is scored on the same R plants: those NumPy draws from the R seeds."""
+    from flexjoint import PlantParams
+    from flexjoint.scenarios import Scenario
+
+    space = default_space("pd-pd")
+    sc = Scenario.preset("randomized")
+    obj = Objective(space, scenario=sc, disturbance="uniform")
+    seeds = episode_seeds(4, 0, repeats=5, noise="common")
+    assert seeds == episode_seeds(4, 9, repeats=5, noise="common")  # the same for every candidate
+    a = _free(space, paper_preset("pd-pd"))
+    b = {**a, "kp2": 90.0, "kd2": 6.0}
+    out_a, out_b = obj.evaluate_many([a, b], [seeds, seeds])
+    plants = sc.randomize.draw(PlantParams().to_array(), seeds)
+    assert len({tuple(p) for p in plants}) == 5  # five different plants
+    for params, out in ((a, out_a), (b, out_b)):
+        spec = space.spec(params)
+        # the same episodes with each drawn plant given explicitly and the nominal model
+        direct = simulate_batch(spec, plant=plants, seeds=seeds, disturbance="uniform",
+                                scenario=Scenario(model_plant=PlantParams()), parallel=False).cost
+        assert out.costs == tuple(direct)
+        assert out.objective == pytest.approx(np.minimum(direct, obj.penalty).mean(), rel=1e-15)
+    assert out_a.costs != out_b.costs
+
+
+def test_cvar_statistic_is_numpys_tail_mean():
+    from flexjoint.scenarios import Scenario
+
+    space = default_space("pd-pd")
+    seeds = list(range(20))
+    params = _free(space, paper_preset("pd-pd"))
+    obj = Objective(space, scenario=Scenario.preset("randomized"), statistic="cvar", cvar_level=0.9)
+    out = obj.evaluate(params, seeds)
+    told = np.sort(np.minimum(np.array(out.costs), obj.penalty))[::-1]
+    assert out.objective == pytest.approx(told[:2].mean(), rel=1e-12)  # the worst 10 % of 20
+    mean = Objective(space, scenario=Scenario.preset("randomized")).evaluate(params, seeds)
+    assert mean.costs == out.costs and mean.objective <= out.objective
+    for bad in (1.0, -0.2):
+        with pytest.raises(ParameterError, match="--cvar-level"):
+            Objective(space, statistic="cvar", cvar_level=bad)
+    with pytest.raises(ConfigError, match="statistic"):
+        Objective(space, statistic="median")
+
+
+def test_robust_settings_are_stored_only_when_used():
+    from flexjoint.scenarios import Scenario
+
+    space = default_space("pd-pd")
+    plain = Objective(space).to_dict()
+    assert "scenario" not in plain and "statistic" not in plain
+    robust = Objective(space, scenario="medium", statistic="cvar").to_dict()
+    assert robust["scenario"] == Scenario.preset("medium").to_dict()
+    assert robust["statistic"] == "cvar" and robust["cvar_level"] == 0.95
+    # a tier's disturbance applies unless one is given
+    assert Objective(space, scenario="medium").disturbance.kind == "uniform"
+    assert Objective(space, scenario="medium", disturbance="none").disturbance.kind == "none"
+    with pytest.raises(ParameterError, match="--delay"):
+        Objective(space, scenario=Scenario(delay=200))

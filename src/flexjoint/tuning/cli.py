@@ -30,9 +30,9 @@ __all__ = ["add_tune_arguments", "main", "run_tune"]
 
 def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``tune`` options to ``parser``."""
-    from .._cliargs import add_disturbance_arguments, add_reference_arguments
+    from .._cliargs import add_disturbance_arguments, add_reference_arguments, add_scenario_arguments
     from ..controllers import CONTROLLERS
-    from .objective import NOISE_MODES
+    from .objective import NOISE_MODES, STATISTICS
     from .tuners import DEFAULT_TUNER, available_tuners
 
     p = parser
@@ -51,8 +51,15 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
                    help="episodes averaged per parameter set")
-    p.add_argument("--noise", default="fresh", choices=NOISE_MODES,
-                   help="fresh disturbance seeds per episode, or common random numbers")
+    p.add_argument("--noise", default=None, choices=NOISE_MODES,
+                   help="fresh episode seeds per parameter set, or common random numbers (every parameter set "
+                        "sees the same R seeds, hence the same disturbances, sensor noise and --randomize "
+                        "plants) (default: common with --randomize or --sensor-noise, else fresh)")
+    p.add_argument("--statistic", default="mean", choices=STATISTICS,
+                   help="how the R repeats of a parameter set are scored: their mean, or their conditional "
+                        "value at risk at --cvar-level (the mean of the worst 1 - level of them)")
+    p.add_argument("--cvar-level", type=float, default=None, metavar="LEVEL",
+                   help="level of --statistic cvar, in [0, 1) (default: 0.95)")
     p.add_argument("--penalty", type=float, default=None,
                    help="cost told for a diverged episode, rad (default: 50 × control steps, 1e4)")
     p.add_argument("--space", type=path_arg, default=None, metavar="FILE.toml",
@@ -70,6 +77,9 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="write the best gains in the --gains TOML format (default: no file)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_scenario_arguments(p, what=(
+        " In tune every episode runs this machine; with --randomize each of the --repeats R episodes of a "
+        "parameter set draws its own plant (robust tuning: --randomize 20 --repeats 8)."))
 
 
 def _tuner_options(items: Sequence[str]) -> dict[str, Any]:
@@ -130,10 +140,11 @@ def _check_output_paths(args: argparse.Namespace) -> None:
 
 def run_tune(args: argparse.Namespace) -> int:
     """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
-    from .._cliargs import disturbance_from_args, reference_from_args
+    from .._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
     from .._output import OutputFiles
     from ..controllers import load_gains
     from ..plant import load_plant
+    from ..simulate import SimConfig
     from .space import STAGE1_GAINS, SearchSpace, default_space
     from .study import Study, StudyVersionWarning
 
@@ -149,8 +160,15 @@ def run_tune(args: argparse.Namespace) -> int:
         spec = load_gains(args.fix_gains, "pd-pd")
         space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
     plant = load_plant(args.plant)
-    dist = disturbance_from_args(args)
+    scenario = scenario_from_args(args, SimConfig())
+    dist = disturbance_from_args(args, scenario)
     ref = reference_from_args(args)
+    if args.statistic != "cvar" and args.cvar_level is not None:
+        raise ConfigError("--cvar-level sets the level of --statistic cvar; add --statistic cvar or drop it")
+    cvar_level = 0.95 if args.cvar_level is None else args.cvar_level
+    noise = args.noise
+    if noise is None:
+        noise = "common" if (scenario.randomize is not None or any(scenario.sensor_noise)) else "fresh"
     for name in ("export", "gains_out"):  # before the work: a missing or read-only folder
         target = getattr(args, name)
         if target is not None:
@@ -159,8 +177,9 @@ def run_tune(args: argparse.Namespace) -> int:
         warnings.simplefilter("always", StudyVersionWarning)
         study = Study(
             args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
-            disturbance=dist, reference=ref, plant=plant, repeats=args.repeats, noise=args.noise,
-            penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option),
+            disturbance=dist, reference=ref, plant=plant, repeats=args.repeats, noise=noise,
+            penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option), scenario=scenario,
+            statistic=args.statistic, cvar_level=cvar_level,
         )
     for w in caught:
         if issubclass(w.category, StudyVersionWarning):

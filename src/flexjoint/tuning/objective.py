@@ -30,6 +30,18 @@ leaving the plant uncontrolled, J ≈ 2087 rad). Finite costs above ``P`` are cl
 tuner's targets stay within ``[0, P]``. With ``R`` repeats the tuner sees the mean of
 the per-repeat values ``min(J_r, P)``. The raw cost (mean of ``J_r``; ``inf`` if any
 repeat diverged) is stored next to it.
+
+Robust objective
+----------------
+With a real-machine ``scenario`` (:class:`flexjoint.scenarios.Scenario`) every repeat
+simulates that machine; with plant randomization each repeat's true plant is drawn from
+its seed, so ``R`` repeats score a gain set over an ensemble of ``R`` plants (and sensor
+noise, and disturbances). With ``noise="common"`` every candidate sees the same ``R``
+seeds, hence the same plants and noise (common random numbers): the tuner compares gain
+sets, not luck. ``statistic="cvar"`` scores the conditional value at risk of the
+per-repeat values at ``cvar_level`` (the mean of the worst ``1 - level`` of them,
+:func:`flexjoint.robustness.cvar`) instead of their mean; the raw cost is then the CVaR
+of the raw costs (``inf`` if any repeat diverged).
 """
 
 from __future__ import annotations
@@ -42,11 +54,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import positive
+from .._validate import as_real, positive
 from ..disturbances import Disturbance
 from ..errors import ConfigError, ParameterError
 from ..plant import PlantParams
 from ..references import Reference
+from ..robustness import CVAR_LEVEL, cvar
 from ..simulate import MAX_SEED, SimConfig, simulate_batch
 from .space import SearchSpace
 
@@ -55,6 +68,7 @@ __all__ = [
     "MAX_BUDGET",
     "MAX_REPEATS",
     "NOISE_MODES",
+    "STATISTICS",
     "EpisodeOutcome",
     "Objective",
     "check_study_seed",
@@ -67,6 +81,8 @@ DEFAULT_PENALTY_PER_SAMPLE = 50.0
 
 #: How episodes draw their disturbance seeds.
 NOISE_MODES: tuple[str, ...] = ("fresh", "common")
+#: How the repeats of one parameter set are combined into the objective.
+STATISTICS: tuple[str, ...] = ("mean", "cvar")
 
 
 #: Largest study budget (episodes) and repeats per parameter set accepted. Far above any
@@ -146,32 +162,50 @@ class Objective:
     ----------
     space : SearchSpace
         Controller and fixed gains; the free parameters are given per call.
-    disturbance : str or Disturbance
-        Disturbance model (``"none"``, ``"uniform"``, … or a :class:`Disturbance`).
+    disturbance : str, Disturbance or None
+        Disturbance model (``"none"``, ``"uniform"``, … or a :class:`Disturbance`);
+        ``None`` (default): the scenario's (a tier brings the paper's uniform
+        disturbance), else ``"none"``.
     reference : str or Reference
         Reference signal (``"step"`` as in the paper).
     config : SimConfig, optional
         Time grid and integrator.
     plant : PlantParams, optional
-        Plant parameters (the paper's by default).
+        Plant parameters (the paper's by default): the nominal plant a scenario's
+        randomization draws around.
     penalty : float, optional
         Finite value told for a diverged episode, rad; default
         ``DEFAULT_PENALTY_PER_SAMPLE × n_control``.
+    scenario : Scenario or str, optional
+        Real-machine effects of every episode (:mod:`flexjoint.scenarios`); ``None``:
+        the ideal machine.
+    statistic : {"mean", "cvar"}
+        How the repeats of a parameter set are combined (see the module's notes).
+    cvar_level : float
+        Level of the CVaR statistic, in ``[0, 1)`` (default 0.95).
     """
 
     def __init__(
         self,
         space: SearchSpace,
         *,
-        disturbance: str | Disturbance = "none",
+        disturbance: str | Disturbance | None = None,
         reference: str | Reference = "step",
         config: SimConfig | None = None,
         plant: PlantParams | None = None,
         penalty: float | None = None,
+        scenario: Any = None,
+        statistic: str = "mean",
+        cvar_level: float = CVAR_LEVEL,
     ) -> None:
+        from ..scenarios import Scenario
+
         if not isinstance(space, SearchSpace):
             raise ConfigError(f"objective needs a SearchSpace, got {type(space).__name__}")
         self.space = space
+        self.scenario = Scenario.from_name(scenario)
+        if disturbance is None:
+            disturbance = self.scenario.disturbance if self.scenario.disturbance is not None else "none"
         self.disturbance = Disturbance.from_name(disturbance)
         self.reference = Reference.from_name(reference)
         self.config = config or SimConfig()
@@ -180,20 +214,54 @@ class Objective:
             DEFAULT_PENALTY_PER_SAMPLE * self.config.n_control if penalty is None
             else positive("penalty", penalty)
         )
+        if statistic not in STATISTICS:
+            raise ConfigError(f"unknown statistic {statistic!r}; choose one of {', '.join(STATISTICS)}")
+        self.statistic = statistic
+        level = as_real("cvar_level (--cvar-level)", cvar_level)
+        if not 0.0 <= level < 1.0:
+            raise ParameterError(f"cvar_level (--cvar-level) must lie in [0, 1), got {level!r}")
+        self.cvar_level = level
+        if self.scenario.delay >= self.config.n_control:
+            raise ParameterError(f"--delay {self.scenario.delay} is not shorter than the episode "
+                                 f"({self.config.n_control} control periods)")
+
+    @property
+    def robust(self) -> bool:
+        """Whether episodes run a real-machine scenario or a statistic other than the mean."""
+        return not (self._ideal and self.statistic == "mean")
+
+    @property
+    def _ideal(self) -> bool:
+        return bool(self.scenario.is_ideal and self.scenario.disturbance is None)
 
     def to_dict(self) -> dict[str, Any]:
-        """Everything that changes the costs, as JSON-safe data (stored by studies)."""
-        return {
+        """Everything that changes the costs, as JSON-safe data (stored by studies).
+
+        ``scenario`` and ``statistic`` appear only when they differ from the ideal machine
+        and the mean, so that studies made before they existed resume unchanged.
+        """
+        out: dict[str, Any] = {
             "disturbance": self.disturbance.to_dict(),
             "reference": self.reference.to_dict(),
             "sim": self.config.to_dict(),
             "plant": self.plant.to_dict(),
             "penalty": self.penalty,
         }
+        if not self._ideal:
+            out["scenario"] = self.scenario.to_dict()
+        if self.statistic != "mean":
+            out["statistic"] = self.statistic
+            out["cvar_level"] = self.cvar_level
+        return out
 
     def _penalized(self, costs: NDArray[np.float64]) -> NDArray[np.float64]:
         out = np.where(np.isfinite(costs), costs, self.penalty)
         return np.minimum(out, self.penalty)
+
+    def _combine(self, values: NDArray[np.float64]) -> float:
+        if self.statistic == "mean":
+            return float(values.mean())
+        return cvar(values, self.cvar_level)
 
     def evaluate_many(
         self, params_list: Sequence[Mapping[str, float]], seeds_list: Sequence[Sequence[int]]
@@ -212,17 +280,17 @@ class Objective:
         res = simulate_batch(
             self.space.controller, gains, plant=self.plant, seeds=seeds,
             reference=self.reference, disturbance=self.disturbance, config=self.config,
-            parallel=False,
+            parallel=False, scenario=self.scenario,
         )
         cost = res.cost.reshape(-1, r)
         div = res.diverged.reshape(-1, r)
-        told = self._penalized(cost).mean(axis=1)
+        told = self._penalized(cost)
         out: list[EpisodeOutcome] = []
         for b in range(len(params_list)):
             any_div = bool(div[b].any()) or not bool(np.all(np.isfinite(cost[b])))
-            raw = math.inf if any_div else float(cost[b].mean())
+            raw = math.inf if any_div else self._combine(cost[b])
             out.append(EpisodeOutcome(
-                cost=raw, objective=float(told[b]), diverged=any_div,
+                cost=raw, objective=self._combine(told[b]), diverged=any_div,
                 costs=tuple(float(c) for c in cost[b]), seeds=tuple(int(s) for s in seeds_list[b]),
             ))
         return out

@@ -732,8 +732,10 @@ class Study:
     budget : int
         Episodes to run in total (a resumed study continues to it; a larger budget
         extends a finished study).
-    disturbance, reference, config, plant, penalty
-        Passed to :class:`~flexjoint.tuning.objective.Objective`.
+    disturbance, reference, config, plant, penalty, scenario, statistic, cvar_level
+        Passed to :class:`~flexjoint.tuning.objective.Objective` (``disturbance=None``:
+        the scenario's, else none). A scenario (real-machine effects, plant
+        randomization) and a statistic other than the mean are stored with the study.
     repeats : int
         Episodes averaged per parameter set (``R``).
     noise : {"fresh", "common"}
@@ -769,7 +771,7 @@ class Study:
         tuner: str = DEFAULT_TUNER,
         seed: int = 0,
         budget: int = 150,
-        disturbance: str | Disturbance = "none",
+        disturbance: str | Disturbance | None = None,
         reference: str | Reference = "step",
         config: SimConfig | None = None,
         plant: PlantParams | None = None,
@@ -778,6 +780,9 @@ class Study:
         noise: str = "fresh",
         tuner_options: Mapping[str, Any] | None = None,
         elsewhere: str = DEFAULT_ELSEWHERE,
+        scenario: Any = None,
+        statistic: str = "mean",
+        cvar_level: float = 0.95,
     ) -> None:
         if not isinstance(space, SearchSpace):
             raise ConfigError(f"a study needs a SearchSpace, got {type(space).__name__}")
@@ -807,7 +812,7 @@ class Study:
         self.tuner_name = tuner
         self.objective = Objective(
             space, disturbance=disturbance, reference=reference, config=config, plant=plant,
-            penalty=penalty,
+            penalty=penalty, scenario=scenario, statistic=statistic, cvar_level=cvar_level,
         )
         # Validate the tuner name and options now (cheap), normalizing the options.
         probe = make_tuner(tuner, space, tuner_seed(self.seed), self.budget, tuner_options)
