@@ -236,6 +236,9 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add("")
     add("Lower cost is bought with larger torque: compare the peak |u| column of the step-metrics table "
         "before reading a lower J as a better controller for a real machine.\n")
+    from .benchmark.report import reproduce_section
+
+    add(reproduce_section(out))
     add("## Reproducing\n")
     add(f"`flexjoint reproduce --seed {o['seed']}{' --quick' if o['quick'] else ''} --output DIR` regenerates every "
         "number; studies in `DIR/studies` are resumed, not recomputed. Tables are also written as CSV: "
