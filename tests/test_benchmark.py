@@ -175,6 +175,17 @@ def test_scenario_options_add_a_column(tmp_path: Path, capsys):
     assert {r["scenario"] for r in data["results"]} == {*SCENARIOS, "hard+custom"}
 
 
+def test_files_of_another_command_are_not_replaced(tmp_path: Path, capsys):
+    out = tmp_path / "reproduced"
+    out.mkdir()
+    (out / "report.md").write_text("reproduce's report\n", encoding="utf-8")
+    assert main(["benchmark", *TINY, "--output", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "report.md" in err and "another --output" in err
+    assert (out / "report.md").read_text(encoding="utf-8") == "reproduce's report\n"
+    assert sorted(p.name for p in out.iterdir()) == ["report.md"]
+
+
 def test_registry_order_and_refusals(monkeypatch):
     names = [e.name for e in benchmark_entries()]
     assert names[:5] == ["single-pd", "pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy"]
@@ -205,6 +216,7 @@ def test_commentary_says_where_the_paper_controller_wins_and_loses():
         _row("fuzzy-fuzzy", "tuned", "nominal", 4.0, 0.0), _row("pd-pd", "tuned", "nominal", 5.0, 0.0),
         _row("fuzzy-fuzzy", "tuned", "hard", 3.0, 0.2), _row("pd-pd", "tuned", "hard", 9.0, 0.0),
         _row("fuzzy-fuzzy", "tuned", "delay", None, 1.0), _row("pd-pd", "tuned", "delay", None, 1.0),
+        _row("fuzzy-fuzzy", "published", "nominal", 4.5, 0.0), _row("fuzzy-fuzzy", "published", "hard", 9.5, 0.0),
     ]
     lines = commentary({"results": results, "scenarios": {"nominal": {}, "hard": {}, "delay": {}}})
     text = "\n".join(lines)
@@ -213,6 +225,8 @@ def test_commentary_says_where_the_paper_controller_wins_and_loses():
     assert "20.0 % failures" in text
     assert "No gain set survives **delay**" in text
     assert "is better on 1 scenarios (nominal) and worse on 1 (hard)" in text
+    assert ("fuzzy-fuzzy: the tuned gains beat the paper's published gains on 1 of 2 scenarios; the published gains "
+            "are better on hard (mean J 9.5 rad against mean J 3 rad, 20.0 % failures tuned)") in text
 
 
 def test_reproduce_report_links_or_summarizes_the_benchmark(tmp_path: Path):

@@ -54,6 +54,11 @@ def _label(row: Mapping[str, Any]) -> str:
     return f"{row['controller']} ({row['gains']})"
 
 
+def _finite(v: Any) -> bool:
+    """Whether ``v`` is a finite number (``None``: JSON's null for a non-finite one)."""
+    return v is not None and math.isfinite(float(v))
+
+
 def _mean(v: Any) -> float:
     """Mean cost as a sortable number (all-failed: +inf)."""
     return math.inf if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
@@ -120,7 +125,7 @@ def commentary(r: Mapping[str, Any]) -> list[str]:
                 margin = f"; next {_label(second)}: {_outcome(second)}"
             wins.append(f"**{sc}** ({_outcome(mine)}{margin})")
         else:
-            losses.append(f"**{sc}** to {_label(best)} ({_outcome(best)} against {_outcome(mine)})")
+            losses.append(f"**{sc}** to {_label(best)} ({_outcome(best)}; {PAPER_CONTROLLER}: {_outcome(mine)})")
     n = len(wins) + len(losses)
     if n:
         lines.append(f"The paper's controller, {PAPER_CONTROLLER} with tuned gains, is the best tuned controller "
@@ -146,14 +151,18 @@ def commentary(r: Mapping[str, Any]) -> list[str]:
     # published against tuned gains
     pub = _by(results, "published")
     for name in (PAPER_CONTROLLER, PAPER_BASELINE):
-        gains_better = [sc for sc in scenarios if f"{name} (tuned)" in tuned.get(sc, {})
-                        and f"{name} (published)" in pub.get(sc, {})
-                        and _rank_key(tuned[sc][f"{name} (tuned)"]) < _rank_key(pub[sc][f"{name} (published)"])]
-        both = [sc for sc in scenarios if f"{name} (tuned)" in tuned.get(sc, {})
-                and f"{name} (published)" in pub.get(sc, {})]
-        if both:
-            lines.append(f"{name}: the tuned gains beat the paper's published gains on {len(gains_better)} of "
-                         f"{len(both)} scenarios.")
+        t_, p_ = f"{name} (tuned)", f"{name} (published)"
+        both = [sc for sc in scenarios if t_ in tuned.get(sc, {}) and p_ in pub.get(sc, {})]
+        if not both:
+            continue
+        tuned_better = [sc for sc in both if _rank_key(tuned[sc][t_]) < _rank_key(pub[sc][p_])]
+        pub_better = [sc for sc in both if _rank_key(pub[sc][p_]) < _rank_key(tuned[sc][t_])]
+        text = (f"{name}: the tuned gains beat the paper's published gains on {len(tuned_better)} of "
+                f"{len(both)} scenarios")
+        if pub_better:
+            text += "; the published gains are better on " + "; ".join(
+                f"{sc} ({_outcome(pub[sc][p_])} against {_outcome(tuned[sc][t_])} tuned)" for sc in pub_better)
+        lines.append(text + ".")
     # scenarios nobody survives
     everyone = _by(results)
     for sc in scenarios:
@@ -168,7 +177,7 @@ def commentary(r: Mapping[str, Any]) -> list[str]:
     nominal = tuned.get("nominal", {})
     if me in nominal and pd in nominal:
         a, b = nominal[me], nominal[pd]
-        if a["peak_torque"] is not None and b["peak_torque"] is not None:
+        if _finite(a["peak_torque"]) and _finite(b["peak_torque"]):
             lines.append(f"On the ideal machine {PAPER_CONTROLLER} (tuned) needs a peak torque of "
                          f"{_num(a['peak_torque'])} N·m against {_num(b['peak_torque'])} N·m for {PAPER_BASELINE} "
                          f"(tuned), for a cost {_lower(_mean(a['mean_cost']), _mean(b['mean_cost']))}.")
@@ -192,9 +201,11 @@ def _robust_lines(r: Mapping[str, Any]) -> list[str]:
             continue
         verdict = "beat" if _rank_key(rh) < _rank_key(nh) else ("match" if _rank_key(rh) == _rank_key(nh)
                                                                   else "do not beat")
+        cv = (f"95 % CVaR {_num(rh['cvar95_cost'])} against {_num(nh['cvar95_cost'])} rad"
+              if _finite(rh["cvar95_cost"]) or _finite(nh["cvar95_cost"])
+              else "the 95 % CVaR of both is infinite (failures in the worst 5 %)")
         text = (f"Robust tuning of {name}: on held-out plants ({held}) the robust-tuned gains {verdict} the "
-                f"nominal-tuned ones — {_outcome(rh)} against {_outcome(nh)}, 95 % CVaR "
-                f"{_num(rh['cvar95_cost'])} against {_num(nh['cvar95_cost'])} rad")
+                f"nominal-tuned ones — {_outcome(rh)} against {_outcome(nh)}; {cv}")
         if rn is not None and nn is not None:
             diff = _mean(rn["mean_cost"]) - _mean(nn["mean_cost"])
             both = f"({_num(rn['mean_cost'])} against {_num(nn['mean_cost'])} rad)"

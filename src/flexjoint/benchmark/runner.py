@@ -483,10 +483,32 @@ def _held_out_scenario() -> Any:
                                                     disturbance=Disturbance("uniform"))
 
 
+def _check_not_foreign(directory: Path) -> None:
+    """Refuse a directory whose report files belong to another command (e.g. ``reproduce``'s)."""
+    import json
+
+    from .._output import MANIFEST
+
+    present = [n for n in OUTPUT_FILES if (directory / n).exists()]
+    if not present:
+        return
+    try:
+        command = json.loads((directory / MANIFEST).read_text(encoding="utf-8")).get("command")
+    except (OSError, ValueError, AttributeError):
+        command = None
+    if command != "benchmark":
+        raise ConfigError(
+            f"{str(directory)!r} holds {', '.join(present)} that no benchmark run wrote (no benchmark "
+            f"{MANIFEST} lists them), which the benchmark would replace; choose another --output directory "
+            "or remove them"
+        )
+
+
 def _prepare(opts: BenchmarkOptions) -> tuple[Any, Path]:
     """The output set (checked writable, nothing changed yet) and the study directory."""
     from .._output import OutputSet
 
+    _check_not_foreign(opts.output)
     out = OutputSet(opts.output, OUTPUT_FILES, fix="choose another --output directory",
                     info={"command": "benchmark"}).prepare()
     study_dir = opts.output / STUDY_DIR
@@ -712,7 +734,7 @@ def add_benchmark_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--quick", action="store_true",
                    help="small budgets and ensembles (12 episodes per tuning stage, 300 episodes per random "
-                        "scenario): a smoke test of about a minute")
+                        "scenario): a smoke test, under a minute")
     p.add_argument("--output", type=path_arg, default="flexjoint-benchmark", metavar="DIR",
                    help="output directory: report.md, results.json, results.csv, the figures (PNG and SVG), "
                         "manifest.json (written last) and the resumable tuning studies in DIR/studies")
