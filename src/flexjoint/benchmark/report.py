@@ -419,11 +419,11 @@ def _markdown(r: Mapping[str, Any]) -> str:
         if sc["quantization"]:
             effects.append(f"encoder {sc['quantization']:.3g} rad")
         if sc["torque_limit"] is not None:
-            effects.append(f"|u| ≤ {_num(sc['torque_limit'])} N·m")
+            effects.append(f"torque limit {_num(sc['torque_limit'])} N·m")
         if sc["slew_limit"] is not None:
-            effects.append(f"slew ≤ {_num(sc['slew_limit'])} N·m/s")
+            effects.append(f"slew-rate limit {_num(sc['slew_limit'])} N·m/s")
         if sc["delay"]:
-            effects.append(f"delay {sc['delay']} period(s)")
+            effects.append(f"input delay {sc['delay']} control period{'s' if sc['delay'] > 1 else ''}")
         if sc.get("model_scale") or sc.get("model_plant"):
             scale = sc.get("model_scale") or {}
             effects.append("model mismatch " + ", ".join(f"{k} ×{v:g}" for k, v in scale.items()))
@@ -434,8 +434,9 @@ def _markdown(r: Mapping[str, Any]) -> str:
     add(_table(["scenario", "effects"], srows) + "\n")
     names = [n for n in r["scenarios"] if n in SCENARIOS]
     add(f"Every value is in docs/scenarios.md ({', '.join(names)}). A scenario with randomness runs "
-        f"{o['episodes']} episodes per gain set, the others one. An episode **fails** when it diverges or "
-        f"costs more than leaving the plant uncontrolled (J₀ = {_num(o['failure_threshold'])} rad); the mean "
+        f"{o['episodes']} episodes per gain set, the others one. An episode **fails** when it diverges, "
+        f"costs more than leaving the plant uncontrolled (J₀ = {_num(o['failure_threshold'])} rad) or ends "
+        f"more than {_num(o['failure_band'])} rad from the reference; the mean "
         f"cost is over the episodes that did not fail, the 95 % CVaR (mean of the worst 5 %) and the worst case "
         f"over all of them, a failure counting as infinite.\n")
     add("## 4. Heat map\n")
@@ -456,7 +457,7 @@ def _markdown(r: Mapping[str, Any]) -> str:
             rows.append([_label(x), _num(x["mean_cost"]), _num(x["cvar95_cost"]), _num(x["worst_cost"]),
                          _pct(x["failure_rate"]), _num(x["peak_torque"]), _num(d["mean_effort"]),
                          _num(d["mean_energy"]), str(x["episodes"])])
-        add(_table(["gain set", "mean J (rad)", "CVaR95 J", "worst J", "failures", "peak |u| (N·m)",
+        add(_table(["gain set", "mean J (rad)", "CVaR95 J", "worst J", "failures", "peak torque (N·m)",
                     "∫u² dt (N²m²s)", "energy (J)", "episodes"], rows) + "\n")
     add("## 6. Monte Carlo over randomized plants and local stability\n")
     add(f"On the `randomized` scenario ({o['episodes']} plants drawn ±20 %, the controller keeping the nominal "

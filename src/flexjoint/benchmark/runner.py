@@ -663,7 +663,7 @@ def run_benchmark(opts: BenchmarkOptions, log: Callable[[str], None] | None = No
         When Ctrl-C stopped the tuning (every finished episode is saved; rerun to resume).
     """
     from .. import __version__
-    from ..robustness import CVAR_LEVEL, evaluation_seeds, uncontrolled_cost
+    from ..robustness import CVAR_LEVEL, FAIL_BAND, evaluation_seeds, uncontrolled_cost
     from ..simulate import SimConfig
     from .report import write_outputs
 
@@ -705,7 +705,8 @@ def run_benchmark(opts: BenchmarkOptions, log: Callable[[str], None] | None = No
         "options": {
             "quick": opts.quick, "seed": opts.seed, "budget": opts.stage_budget, "episodes": opts.n_episodes,
             "repeats": opts.n_repeats, "stability_plants": m, "cvar_level": CVAR_LEVEL,
-            "failure_threshold": uncontrolled_cost("step", cfg), "tuning_disturbance": "uniform",
+            "failure_threshold": uncontrolled_cost("step", cfg), "failure_band": FAIL_BAND,
+            "tuning_disturbance": "uniform",
             "workers": opts.n_workers,
         },
         "scenarios": {n: sc.to_dict() for n, sc in scenarios.items()},
