@@ -167,6 +167,7 @@ def test_a_killed_run_resumes_to_the_uninterrupted_numbers(tmp_path: Path, capsy
         assert verify_manifest(killed) is not None
 
 
+@pytest.mark.slow
 def test_scenario_options_add_a_column(tmp_path: Path, capsys):
     out = tmp_path / "b"
     data = _run(capsys, out, "--scenario", "hard", "--torque-limit", "10", "--budget", "2", "--episodes", "4")
