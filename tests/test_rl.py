@@ -253,3 +253,23 @@ def test_ppo_runs_end_to_end_on_the_native_vector_env(sb3: Any, tmp_path: Path) 
     ev = evaluate_policy(MLPPolicy.load(pol.save(tmp_path / "ppo.npz")), seeds=range(4))
     assert ev.episodes == 4
     env.close()
+
+
+# ------------------------------------------------------------------ the learned controller in the kernel
+
+def test_learned_controller_in_the_kernel_equals_the_vector_env_evaluation() -> None:
+    from flexjoint import simulate_batch
+    from flexjoint.rl import evaluate_learned
+    from flexjoint.rl.law import LearnedSpec, pack_policy, unpack_policy
+
+    spec = LearnedSpec.packaged()
+    policy, u_max = unpack_policy(pack_policy(spec.policy, spec.u_max))
+    assert u_max == spec.u_max
+    for a, b in zip(policy.weights, spec.policy.weights, strict=True):
+        np.testing.assert_array_equal(a, b)
+    seeds = np.arange(8)
+    kernel = simulate_batch(spec, seeds=seeds, disturbance="uniform")
+    env = evaluate_learned(seeds=seeds, disturbance="uniform")
+    np.testing.assert_allclose(kernel.cost, env.cost, rtol=1e-9)
+    rec = simulate_batch(spec, seeds=[0], disturbance="uniform", record=True).trajectory(0)
+    assert rec.controller.name == "learned" and rec.controller.u_max == spec.u_max

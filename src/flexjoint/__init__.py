@@ -22,6 +22,7 @@ from .disturbances import Disturbance
 from .errors import ConfigError, FlexjointError, ParameterError, StudyError
 from .plant import PlantParams, dynamics, load_plant
 from .references import Reference
+from .rl import law as _learned  # noqa: F401  (registers the learned controller)
 from .scenarios import Randomization, Scenario
 from .simulate import BatchResult, SimConfig, Trajectory, simulate, simulate_batch
 from .userlaw import UserLaw, UserSpec

@@ -240,6 +240,12 @@ def _peak_torque(res: BatchResult) -> NDArray[np.float64]:
     return np.max(np.where(ran, u, 0.0), axis=1)
 
 
+def _reported(values: NDArray[np.float64] | None, name: str) -> NDArray[np.float64]:
+    if values is None:  # pragma: no cover - simulate_batch always fills them
+        raise ExecutionError(f"the kernel did not report {name}")
+    return values
+
+
 def _kernel_reports(name: str) -> bool:
     from .simulate import BatchResult
 
@@ -273,6 +279,9 @@ OUTPUTS: dict[str, EpisodeOutput] = {o.name: o for o in (
     EpisodeOutput("diverged", "whether the episode diverged", lambda r: r.diverged),
     EpisodeOutput("peak_torque", "max |u| over the control steps run, N·m", _peak_torque,
                   lambda: not _kernel_reports("peak_torque")),
+    EpisodeOutput("effort", "∫ u² dt of the applied torque, N²·m²·s", lambda r: _reported(r.effort, "effort")),
+    EpisodeOutput("energy", "∫ |u x4| dt: the motor's absolute mechanical work, J",
+                  lambda r: _reported(r.energy, "energy")),
     EpisodeOutput("final_state", "last valid state x1 … x4, (B, 4)", lambda r: r.final_state),
     EpisodeOutput("n_control_done", "control steps started before the episode ended",
                   lambda r: r.n_control_done),

@@ -286,11 +286,13 @@ def run_batch(
     shared : mapping
         The other keyword arguments, shared by every episode (``controller``,
         ``reference``, ``disturbance``, ``config``, ``scenario``).
-    scheduler : None or str
+    scheduler : None, str or flexjoint.execution.Executor
         Where the episodes run: ``None`` or ``"in-process"`` — this process, spread over
-        Numba's threads. An episode's result depends only on its own inputs (plant draws
-        and noise come from its seed), so a batch cut into chunks elsewhere gives the same
-        numbers.
+        Numba's threads; ``local:N``, a scheduler address ``tcp://HOST:PORT`` or an open
+        :class:`flexjoint.execution.Executor` — chunks of the batch on Dask
+        (:func:`flexjoint.execution.run_episodes`). An episode's result depends only on its
+        own inputs (plant draws and noise come from its seed), so every target gives the
+        same numbers.
 
     Returns
     -------
@@ -298,15 +300,18 @@ def run_batch(
     """
     from .simulate import simulate_batch
 
-    if scheduler not in (None, *SCHEDULERS):
-        raise ConfigError(
-            f"unknown scheduler {scheduler!r}; this installation runs batches in-process only"
-        )
     clash = sorted(set(episodes) & set(shared))
     if clash:
         raise ConfigError(f"batch inputs given both per episode and shared: {', '.join(clash)}")
     if {"record", "parallel"} & (set(episodes) | set(shared)):
         raise ConfigError("run_batch chooses record and parallel itself")
+    if scheduler not in (None, *SCHEDULERS):
+        from .execution import run_episodes
+
+        got = run_episodes(dict(episodes), dict(shared), scheduler=scheduler,
+                           outputs=("cost", "diverged", "peak_torque", "effort", "energy", "final_state"))
+        return BatchOutputs(cost=got["cost"], diverged=got["diverged"], peak_torque=got["peak_torque"],
+                            effort=got["effort"], energy=got["energy"], final_state=got["final_state"])
     res = simulate_batch(**dict(shared), **dict(episodes), record=False, parallel=True)
     return BatchOutputs(cost=res.cost, diverged=res.diverged, peak_torque=_array(res.peak_torque),
                         effort=_array(res.effort), energy=_array(res.energy), final_state=res.final_state)
@@ -485,7 +490,20 @@ def _cascade_check(name: str, gains: NDArray[np.float64], plant: Any, set_point:
     )
 
 
+def _baseline_check(name: str, gains: NDArray[np.float64], plant: Any, set_point: float, config: Any) -> Any:
+    from .analysis import family_spectral_radius_batch
+    from .plant import PlantParams
+
+    # The drawn plant is the true one; the controller keeps its nominal model.
+    return family_spectral_radius_batch(
+        name, gains, plant=plant, set_point=set_point, discretization=config.discretization,
+        model=PlantParams(), control_period=config.control_period, dt=config.dt,
+    )
+
+
 register_stability_check("cascade", _cascade_check)
+for _family in ("lqr", "feedback-linearization", "composite"):
+    register_stability_check(_family, _baseline_check)
 
 
 @dataclass(frozen=True, eq=False)

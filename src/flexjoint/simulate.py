@@ -804,8 +804,8 @@ def _specs_to_family(
         names = [sp.name for sp in specs]
         g = np.stack([np.asarray(family.pack(sp), dtype=np.float64) for sp in specs])
     n_params = len(family.param_names)
-    if g.ndim != 2 or g.shape[1] != n_params:
-        raise ParameterError(f"gains must have shape (B, {n_params}), got {g.shape}")
+    if g.ndim != 2 or (n_params and g.shape[1] != n_params):  # no names: a variable-length layout
+        raise ParameterError(f"gains must have shape (B, {n_params or 'P'}), got {g.shape}")
     if not np.all(np.isfinite(g)):
         raise ParameterError("gains must be finite")
     return family, names, g

@@ -181,12 +181,34 @@ def _family_entry(name: str) -> BenchmarkEntry:
     )
 
 
+@dataclass(frozen=True)
+class _PackagedPolicy:
+    """The ``learned`` row's "tuning": the policy trained by ``benchmarks/bench_rl.py`` (shipped)."""
+
+    def tune(self, context: Any) -> Any:
+        from ..rl.law import LearnedSpec
+
+        return LearnedSpec.packaged()
+
+
+def _learned_entry() -> BenchmarkEntry:
+    """The learned controller (PPO, trained on the nominal step with the uniform disturbance)."""
+    from ..rl.law import LearnedSpec
+
+    return BenchmarkEntry(name="learned", controller="learned", tuning=_PackagedPolicy(),
+                          default=LearnedSpec.packaged)
+
+
 def _builtin_entries() -> list[BenchmarkEntry]:
     from ..controllers import CONTROLLERS
-    from ..families import controller_names
+    from ..families import controller_family, controller_names
 
     rows = _paper_entries()
-    rows += [_family_entry(n) for n in controller_names() if n not in CONTROLLERS]
+    # Other families with a declared tuning box (the classical baselines); user laws have none.
+    rows += [_family_entry(n) for n in controller_names()
+             if n not in CONTROLLERS and controller_family(n).search_bounds]
+    if "learned" in controller_names():
+        rows.append(_learned_entry())
     return rows
 
 

@@ -749,7 +749,18 @@ def add_benchmark_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=None, metavar="R",
                    help="plants per parameter set in robust tuning (default: 8, 4 with --quick)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars or log lines")
+    p.add_argument("--scheduler", default=None, metavar="local:N|tcp://HOST:PORT",
+                   help="run the evaluation batches on Dask: local:N worker processes started for the run, or "
+                        "a running scheduler (docs/distributed.md); results are identical to in-process")
     add_scenario_arguments(p, what=" In benchmark they describe one more scenario column.")
+
+
+def _run_cli(args: argparse.Namespace, extra: Any, scheduler: Any) -> tuple[dict[str, Any], BenchmarkOptions]:
+    opts = BenchmarkOptions(
+        output=Path(args.output), quick=args.quick, seed=args.seed, budget=args.budget, episodes=args.episodes,
+        repeats=args.repeats, extra_scenario=extra, progress=not args.no_progress, scheduler=scheduler,
+    )
+    return run_benchmark(opts), opts
 
 
 def run_benchmark_cli(args: argparse.Namespace) -> int:
@@ -760,11 +771,13 @@ def run_benchmark_cli(args: argparse.Namespace) -> int:
 
     given = any(getattr(args, o.lstrip("-").replace("-", "_")) is not None for o in SCENARIO_OPTIONS)
     extra = scenario_from_args(args, SimConfig()) if given else None
-    opts = BenchmarkOptions(
-        output=Path(args.output), quick=args.quick, seed=args.seed, budget=args.budget, episodes=args.episodes,
-        repeats=args.repeats, extra_scenario=extra, progress=not args.no_progress,
-    )
-    results = run_benchmark(opts)
+    if args.scheduler is None:
+        results, opts = _run_cli(args, extra, None)
+    else:
+        from ..execution import Executor, parse_scheduler
+
+        with Executor(parse_scheduler(args.scheduler)) as executor:  # one cluster for every batch
+            results, opts = _run_cli(args, extra, executor)
     if args.json:
         print(strict_json(results))
     else:
