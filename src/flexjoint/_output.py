@@ -284,11 +284,12 @@ class OutputSet:
             raise ConfigError(f"{name!r} is not a file of this output set ({', '.join(self.names)})")
         if name in self._temps:
             return self._temps[name]
-        try:
-            tmp = _new_temp(self.directory, name)
-        except OSError as exc:
-            raise self._fail(repr(str(self.directory / name)), exc) from None
-        self._temps[name] = tmp
+        with _sigint_deferred():  # a temporary file is always registered for abort()
+            try:
+                tmp = _new_temp(self.directory, name)
+            except OSError as exc:
+                raise self._fail(repr(str(self.directory / name)), exc) from None
+            self._temps[name] = tmp
         return tmp
 
     def commit(self) -> list[Path]:
@@ -307,8 +308,9 @@ class OutputSet:
                 _fsync_file(tmp)
                 size, digest = _sha256(tmp)
                 files[name] = {"bytes": size, "sha256": digest}
-            manifest_tmp = _new_temp(out, MANIFEST)
-            self._temps[MANIFEST] = manifest_tmp
+            with _sigint_deferred():  # registered for abort() as soon as it exists
+                manifest_tmp = _new_temp(out, MANIFEST)
+                self._temps[MANIFEST] = manifest_tmp
             from . import __version__
 
             body = {"manifest_version": MANIFEST_VERSION, "flexjoint_version": __version__,
@@ -318,6 +320,9 @@ class OutputSet:
         except OSError as exc:
             self.abort()
             raise self._fail(f"the output set in {str(out)!r}", exc) from None
+        except BaseException:  # Ctrl-C before the renames: the earlier output stays as it was
+            self.abort()
+            raise
         with _sigint_deferred():
             step = "removing the old manifest"
             try:
