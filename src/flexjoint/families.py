@@ -98,6 +98,10 @@ class ControllerFamily:
         ``law(variant, xm, r, params, model, aux, work, u, sig)``.
     work_size : int
         Scratch floats per joint the law needs.
+    work_size_sq : int
+        Further scratch floats per joint *pair* (``n²`` of them for ``n`` joints), for a law
+        that holds an ``n × n`` matrix (the arm's mass matrix). The law gets
+        ``work_size n + work_size_sq n² + 1`` floats.
     cache : bool
         Whether compiled kernels of this family go to Numba's on-disk cache (False for
         laws defined at run time, such as user laws).
@@ -113,6 +117,7 @@ class ControllerFamily:
     signal_names: tuple[str, ...]
     law: Any
     work_size: int = 0
+    work_size_sq: int = 0
     cache: bool = True
     pack: Callable[[Any], Any] | None = field(default=None, compare=False)
     unpack: Callable[[str, Any], Any] | None = field(default=None, compare=False)

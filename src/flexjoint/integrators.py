@@ -308,7 +308,7 @@ def _exact_py(
 ARRAY_STEP_WORK = 9
 
 
-def array_plant_steps(rhs: Callable[..., None], name: str) -> dict[str, Any]:
+def array_plant_steps(rhs: Callable[..., None], name: str, inline: bool = False) -> dict[str, Any]:
     """Compile the three integrator steps of an array-state plant with right-hand side ``rhs``.
 
     Parameters
@@ -319,6 +319,10 @@ def array_plant_steps(rhs: Callable[..., None], name: str) -> dict[str, Any]:
         parameters ``p``, using ``work`` as scratch (no allocation).
     name : str
         Plant-family name (names the compiled copies and their cache entries).
+    inline : bool
+        Compile the Euler and RK4 steps ``inline="always"`` (Numba inlines them into the
+        episode loop, which for a small state saves a call with array arguments per
+        integration step); the adaptive ``exact`` step is always a real call.
 
     Returns
     -------
@@ -331,9 +335,10 @@ def array_plant_steps(rhs: Callable[..., None], name: str) -> dict[str, Any]:
         side's scratch.
     """
     jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    fixed = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always") if inline else jit
     return {
-        "euler": jit(rebind(_euler_rk4_py, f"_step_euler_{name}", _RHS=rhs, _RK4=False)),
-        "rk4": jit(rebind(_euler_rk4_py, f"_step_rk4_{name}", _RHS=rhs, _RK4=True)),
+        "euler": fixed(rebind(_euler_rk4_py, f"_step_euler_{name}", _RHS=rhs, _RK4=False)),
+        "rk4": fixed(rebind(_euler_rk4_py, f"_step_rk4_{name}", _RHS=rhs, _RK4=True)),
         "exact": jit(rebind(_exact_py, f"_step_exact_{name}", _RHS=rhs)),
     }
 

@@ -372,7 +372,7 @@ def _episode_py(i: int, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutp
     n_sig = rec_c.shape[1] - 3 * nj - 2 * nu
     sig = np.zeros(max(n_sig, 1))
     work = np.empty(_P_WORK(p))
-    lwork = np.empty(_LAW_WORK * nj + 1)
+    lwork = np.empty(_LAW_WORK * nj + _LAW_WORK_SQ * nj * nj + 1)
 
     # Real-machine settings (each stage is skipped when off).
     u_max = eff[0]
@@ -412,10 +412,12 @@ def _episode_py(i: int, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutp
     j = 0
     for n in range(n_control):
         t = n * tc
-        # 1. cost of the true state
+        # 1. cost of the true state (the sample Σ_joints |e1| first, then into the sum)
+        sample = 0.0
         for q in range(nj):
             r[q, 0], r[q, 1], r[q, 2], r[q, 3], r[q, 4] = reference_derivatives_row(t, refs, q)
-            cost += abs(r[q, 0] - x[q])
+            sample += abs(r[q, 0] - x[q])
+        cost += sample
         # 2. measurement
         for k in range(nx):
             xm[k] = x[k]
@@ -514,9 +516,10 @@ def _unbound(*args: Any) -> Any:  # pragma: no cover - replaced by compiled_kern
 
 _P_DIMS = _P_WORK = _P_INIT = _P_STEP = _P_ZERO_D = _P_DRAW = _P_DET = _LAW = _EPISODE = _LINK_STEP = _unbound
 _LAW_WORK = 0
+_LAW_WORK_SQ = 0
 
 _SOURCES = ("kernel.py", "integrators.py", "families.py", "_rng.py", "references.py", "plant.py", "fuzzy.py",
-            "controllers.py")
+            "controllers.py", "arm/params.py", "arm/dynamics.py", "arm/control.py", "arm/kernel.py")
 
 
 @lru_cache(maxsize=1)
@@ -563,7 +566,7 @@ def compiled_kernel(plant: PlantFamily, law: ControllerFamily, integrator: str) 
         _P_DIMS=plant.dims, _P_WORK=plant.work_size, _P_INIT=plant.init,
         _P_STEP=plant.steps[integrator],
         _P_ZERO_D=plant.zero_d, _P_DRAW=plant.draw_uniform, _P_DET=plant.deterministic_d,
-        _LAW=law.law, _LAW_WORK=int(law.work_size), _store=_store, _row=_row,
+        _LAW=law.law, _LAW_WORK=int(law.work_size), _LAW_WORK_SQ=int(law.work_size_sq), _store=_store, _row=_row,
     ))
     return numba.njit(**opts)(rebind(_batch_py, f"_batch_{key}", _EPISODE=episode))
 

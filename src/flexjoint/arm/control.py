@@ -36,7 +36,7 @@ from .._validate import as_real, check_keys, read_toml_file
 from ..controllers import CONTROLLERS, GAIN_FIELDS, USES_FLR, ControllerSpec, FLRBounds, fuzzy_domain_array
 from ..errors import ConfigError, ParameterError
 from ..fuzzy import DE_DOMAIN, E_DOMAIN, flr_scalar
-from ._specialize import rebind
+from ..integrators import rebind
 from .dynamics import (
     _WC,
     _WG,
@@ -368,6 +368,26 @@ class ArmGains:
             suffix = f"_j{i + 1}"
             sub = {k[: -len(suffix)]: v for k, v in flat.items() if k.endswith(suffix)}
             joints.append(ControllerSpec.from_flat(name, sub))
+        return cls._from_joints(name, joints)
+
+    @classmethod
+    def from_packed(cls, name: str, packed: ArrayLike) -> ArmGains:
+        """Inverse of :meth:`to_array` for controller ``name`` (the FLR slots it does not use are dropped).
+
+        Raises
+        ------
+        ParameterError
+            If ``packed`` is not ``12 n`` finite numbers.
+        """
+        arm_controller_mode(name)
+        row = np.asarray(packed, dtype=np.float64).ravel()
+        if row.size == 0 or row.size % N_JOINT_GAINS or not np.all(np.isfinite(row)):
+            raise ParameterError(f"packed arm gains must be 12 n finite numbers, got {row.size} values")
+        need = ControllerSpec.flat_fields(name)
+        joints = []
+        for i in range(row.size // N_JOINT_GAINS):
+            block = dict(zip(JOINT_GAIN_FIELDS, row[i * N_JOINT_GAINS:(i + 1) * N_JOINT_GAINS].tolist(), strict=True))
+            joints.append(ControllerSpec.from_flat(name, {k: block[k] for k in need}))
         return cls._from_joints(name, joints)
 
     @classmethod
