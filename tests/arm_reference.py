@@ -10,8 +10,8 @@ updating every component from the old state, torque held over ``Tc = 50 ms`` (10
 cost ``Σ_joints Σ_n |e1_i(t_n)|`` sampled before each control step (t = 0 included, 200
 samples), divergence when any ``|x_i| > 1e6`` or non-finite (cost ``inf``).
 
-``tests/test_arm.py`` checks the compiled pieces against this loop; the batch kernel's
-arm episodes are to match it too.
+``tests/test_arm.py`` checks the compiled pieces against this loop, ``tests/test_arm_kernel.py``
+the batch kernel's arm episodes.
 """
 
 from __future__ import annotations

@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._rng import RANDOMIZE_KEY, normal_pair, pcg64_draw, pcg64_seed_key
 from ._validate import as_real, check_keys, read_toml_file
+from .arm.params import ArmParams
 from .disturbances import Disturbance
 from .errors import ConfigError, ParameterError
 from .kernel import EFFECT_FIELDS
@@ -281,8 +282,10 @@ class Scenario:
         Encoder resolution of the measured angles ``x1, x3``, rad (0: none).
     delay : int
         Input delay, control periods (0: none).
-    model_plant : PlantParams, optional
+    model_plant : PlantParams or ArmParams, optional
         The controller's plant model; ``None``: the simulated plant's nominal parameters.
+        An n-link arm takes an :class:`~flexjoint.arm.ArmParams` of ``n`` links (see
+        ``docs/arm.md``, "Real-machine effects").
     model_scale : mapping of str to float, optional
         Factors on the nominal parameters giving the controller's model (used when
         ``model_plant`` is ``None``).
@@ -298,7 +301,7 @@ class Scenario:
     sensor_noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     quantization: float = 0.0
     delay: int = 0
-    model_plant: PlantParams | None = None
+    model_plant: PlantParams | ArmParams | None = None
     model_scale: Mapping[str, float] | None = None
     randomize: Randomization | None = None
     disturbance: Disturbance | None = None
@@ -318,8 +321,9 @@ class Scenario:
         if isinstance(self.delay, bool) or not isinstance(self.delay, (int, np.integer)) or self.delay < 0:
             raise ParameterError(f"--delay must be a whole number of control periods >= 0, got {self.delay!r}")
         object.__setattr__(self, "delay", int(self.delay))
-        if self.model_plant is not None and not isinstance(self.model_plant, PlantParams):
-            raise ConfigError(f"model_plant must be PlantParams, got {type(self.model_plant).__name__}")
+        if self.model_plant is not None and not isinstance(self.model_plant, (PlantParams, ArmParams)):
+            raise ConfigError(f"model_plant must be PlantParams (or ArmParams for an arm), "
+                              f"got {type(self.model_plant).__name__}")
         if self.model_scale is not None:
             check_keys("model_scale", self.model_scale, PLANT_FIELDS)
             scale = {k: as_real(f"model_scale {k}", v) for k, v in self.model_scale.items()}
@@ -379,6 +383,9 @@ class Scenario:
         if self.delay >= config.n_control:
             raise ParameterError(f"--delay {self.delay} is not shorter than the episode "
                                  f"({config.n_control} control periods)")
+        if isinstance(self.model_plant, ArmParams):
+            raise ConfigError("model_plant is an ArmParams, but the simulated plant is the single link; "
+                              "give a PlantParams model")
         if self.model_plant is not None:
             model = self.model_plant.to_array()[None, :]
         elif self.model_scale:

@@ -20,7 +20,7 @@ import math
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -37,6 +37,9 @@ from .kernel import SINGLE_LINK, BatchSettings, EpisodeInputs, EpisodeOutputs, c
 from .metrics import Metrics, compute_metrics
 from .plant import PLANT_FIELDS, PlantParams
 from .references import Reference
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .arm import ArmGains, ArmParams
 
 __all__ = [
     "MAX_SEED",
@@ -385,20 +388,42 @@ class Trajectory:
 
     def __getattr__(self, name: str) -> NDArray[np.float64]:
         d = self.__dict__
-        if name in STATE_NAMES and "states" in d:
-            return d["states"][:, STATE_NAMES.index(name)]
-        if name in DISTURBANCE_NAMES and "disturbance_values" in d:
-            return d["disturbance_values"][:, DISTURBANCE_NAMES.index(name)]
+        if name.startswith("_") or "states" not in d or "plant" not in d:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        states, dists = self.state_names, self.disturbance_names
+        if name in states:
+            return d["states"][:, states.index(name)]
+        if name in dists and "disturbance_values" in d:
+            return d["disturbance_values"][:, dists.index(name)]
         signals = d.get("signals", {})
         if name in signals:
             return signals[name]
         raise AttributeError(
-            f"{type(self).__name__!r} object has no attribute {name!r}"
-            + (f"; signals are {', '.join(TIME_BASES)}" if not name.startswith("_") else "")
+            f"{type(self).__name__!r} object has no attribute {name!r}; signals are {', '.join(self.time_bases)}"
         )
 
     def __dir__(self) -> list[str]:
-        return sorted({*super().__dir__(), *TIME_BASES})
+        return sorted({*super().__dir__(), *self.time_bases})
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the columns of :attr:`states` (``x1 … x4``; per joint for an arm)."""
+        return STATE_NAMES
+
+    @property
+    def disturbance_names(self) -> tuple[str, ...]:
+        """Names of the columns of :attr:`disturbance_values` (``d1, d2``; per joint for an arm)."""
+        return DISTURBANCE_NAMES
+
+    @property
+    def time_bases(self) -> dict[str, str]:
+        """Time base of every named signal (:data:`TIME_BASES`; per joint for an arm)."""
+        return TIME_BASES
+
+    @property
+    def signal_units(self) -> dict[str, str]:
+        """Unit of every named signal (:data:`SIGNAL_UNITS`; per joint for an arm)."""
+        return SIGNAL_UNITS
 
     def time_of(self, name: str) -> NDArray[np.float64]:
         """The times (s) at which signal ``name`` is given (its :data:`TIME_BASES` entry).
@@ -409,12 +434,12 @@ class Trajectory:
         """
         if name in self.signals:
             return self.t_control
-        if name not in TIME_BASES:
-            known = [*STATE_NAMES, *DISTURBANCE_NAMES, *self.signals]
+        if name not in self.time_bases:
+            known = [*self.state_names, *self.disturbance_names, *self.signals]
             raise ConfigError(f"unknown signal {name!r}; choose one of {', '.join(known)}")
-        if TIME_BASES[name] == "t_control":
+        if self.time_bases[name] == "t_control":
             return self.t_control
-        return self.t[:-1] if name in DISTURBANCE_NAMES else self.t
+        return self.t[:-1] if name in self.disturbance_names else self.t
 
     def _held_control(self) -> NDArray[np.int64]:
         """Index of the control step in force at each integration-grid point (zero-order hold)."""
@@ -426,7 +451,7 @@ class Trajectory:
         spc = self.config.steps_per_control
         n = self.t_control.size
         idx = np.minimum(np.arange(n) * spc, self.states.shape[0] - 1)
-        cols = ["t", "x1", "x2", "x3", "x4", *self.signals]
+        cols = ["t", *self.state_names, *self.signals]
         data = np.column_stack([self.t_control, self.states[idx]] + list(self.signals.values()))
         return cols, data
 
@@ -459,16 +484,17 @@ class Trajectory:
             cols, data = self.control_rate_table()
             df = pd.DataFrame(data[:, 1:], columns=cols[1:], index=pd.Index(data[:, 0], name="t"))
         elif grid == "integration":
-            d = np.vstack([self.disturbance_values, np.full((1, 2), np.nan)])[: self.t.size]
+            nd = len(self.disturbance_names)
+            d = np.vstack([self.disturbance_values, np.full((1, nd), np.nan)])[: self.t.size]
             held = self._held_control()
-            columns: dict[str, NDArray[np.float64]] = {n: self.states[:, i] for i, n in enumerate(STATE_NAMES)}
-            columns.update({n: d[:, i] for i, n in enumerate(DISTURBANCE_NAMES)})
+            columns: dict[str, NDArray[np.float64]] = {n: self.states[:, i] for i, n in enumerate(self.state_names)}
+            columns.update({n: d[:, i] for i, n in enumerate(self.disturbance_names)})
             if self.t_control.size:
                 columns.update({c: v[held] for c, v in self.signals.items()})
             df = pd.DataFrame(columns, index=pd.Index(self.t, name="t"))
         else:
             raise ConfigError(f"unknown grid {grid!r}; choose 'control' or 'integration'")
-        df.attrs["units"] = {c: SIGNAL_UNITS[c] for c in df.columns}
+        df.attrs["units"] = {c: self.signal_units[c] for c in df.columns}
         return df
 
     def to_response(self) -> Any:
@@ -539,10 +565,11 @@ class Trajectory:
     def states_to_csv(self, path: str | Path) -> Path:
         """Write the integration-grid states and disturbances to ``path`` (CSV)."""
         path = Path(path)
-        d = np.vstack([self.disturbance_values, np.full((1, 2), np.nan)])[: self.t.size]
+        nd = len(self.disturbance_names)
+        d = np.vstack([self.disturbance_values, np.full((1, nd), np.nan)])[: self.t.size]
         with path.open("w", newline="", encoding="utf-8") as fh:
             writer = csv.writer(fh)
-            writer.writerow(["t", *STATE_NAMES, *DISTURBANCE_NAMES])
+            writer.writerow(["t", *self.state_names, *self.disturbance_names])
             for row in np.column_stack([self.t, self.states, d]):
                 writer.writerow([repr(float(v)) for v in row])
         return path
@@ -842,13 +869,13 @@ def _run_threaded(run: Any, inp: EpisodeInputs, cfg: BatchSettings, out: Episode
 
 
 def simulate_batch(
-    controller: str | ControllerSpec | Sequence[ControllerSpec],
+    controller: str | ControllerSpec | Sequence[ControllerSpec] | ArmGains | Sequence[ArmGains],
     gains: ArrayLike | None = None,
     *,
-    plant: PlantParams | Sequence[PlantParams] | ArrayLike | None = None,
+    plant: PlantParams | Sequence[PlantParams] | ArmParams | Sequence[ArmParams] | ArrayLike | None = None,
     x0: ArrayLike | None = None,
     seeds: ArrayLike = 0,
-    reference: str | Reference = "step",
+    reference: str | Reference | Sequence[Any] = "step",
     disturbance: str | Disturbance | None = None,
     config: SimConfig | None = None,
     record: bool = False,
@@ -861,20 +888,24 @@ def simulate_batch(
     ----------
     controller : str, ControllerSpec or sequence of ControllerSpec
         A controller name (then ``gains`` is required), one spec, or one spec per episode
-        (all of one controller family).
+        (all of one controller family). For an n-link arm: :class:`~flexjoint.arm.ArmGains`
+        (one or one per episode) or a cascade name with gains of shape ``(B, 12 n)``.
     gains : array_like, shape (B, P) or (P,), optional
         Packed parameters in the family's ``param_names`` order (with a name; for the
         paper's controllers :data:`flexjoint.controllers.GAIN_FIELDS`).
     plant : PlantParams, sequence of PlantParams or array (B, 7), optional
-        Parameters of the simulated plant (the paper's by default).
+        Parameters of the simulated plant (the paper's by default). An
+        :class:`~flexjoint.arm.ArmParams` (or one per episode) simulates the n-link arm and
+        returns an :class:`~flexjoint.arm.simulate.ArmBatchResult` (per-joint references,
+        signals and metrics: :mod:`flexjoint.arm.simulate`, ``docs/arm.md``).
     x0 : array_like, shape (4,) or (B, 4), optional
-        Initial states; zero by default.
+        Initial states; zero by default (``(4n,)`` or ``(B, 4n)`` for an arm).
     seeds : int or array_like of int, shape (B,)
         Episode seeds in [0, 2**63 - 1] (episode ``b`` draws its disturbance from
         ``numpy.random.default_rng(seeds[b])``; its sensor noise and plant randomization
         from streams spawned from the same seed).
     reference : str or Reference
-        Reference model.
+        Reference model (an arm also takes one per joint).
     disturbance : str, Disturbance or None
         Disturbance model; ``None`` takes the scenario's (a tier brings the paper's uniform
         disturbance), else ``"none"``.
@@ -894,16 +925,21 @@ def simulate_batch(
     BatchResult
         ``B`` is the broadcast length of the per-episode inputs.
     """
+    from .arm.simulate import is_arm_request, simulate_arm_batch
     from .scenarios import Scenario
 
+    if is_arm_request(controller, plant):  # the n-link arm (docs/arm.md): its own families, the same kernel
+        return simulate_arm_batch(controller, gains, plant=plant, x0=x0, seeds=seeds, reference=reference,
+                                  disturbance=disturbance, config=config, record=record, parallel=parallel,
+                                  scenario=scenario)
     cfg = config or SimConfig()
-    ref = Reference.from_name(reference)
+    ref = Reference.from_name(reference)  # type: ignore[arg-type]
     scen = Scenario.from_name(scenario)
     if disturbance is None:
         disturbance = scen.disturbance if scen.disturbance is not None else "none"
     dist = Disturbance.from_name(disturbance)
-    family, names, g = _specs_to_family(controller, gains)
-    plants = _plants_array(plant)
+    family, names, g = _specs_to_family(controller, gains)  # type: ignore[arg-type]
+    plants = _plants_array(plant)  # type: ignore[arg-type]
     x0a = np.zeros((1, 4)) if x0 is None else np.atleast_2d(_as_float_array("x0", x0))
     if x0a.ndim != 2 or x0a.shape[1] != 4:
         raise ParameterError(f"x0 must have shape (4,) or (B, 4), got {x0a.shape}")
@@ -1004,12 +1040,12 @@ def _single_plant(plant: Any) -> PlantParams | None:
 
 
 def simulate(
-    spec: ControllerSpec,
+    spec: ControllerSpec | ArmGains,
     *,
-    reference: str | Reference = "step",
+    reference: str | Reference | Sequence[Any] = "step",
     disturbance: str | Disturbance = "none",
     seed: int = 0,
-    plant: PlantParams | None = None,
+    plant: PlantParams | ArmParams | None = None,
     x0: ArrayLike | None = None,
     config: SimConfig | None = None,
 ) -> Trajectory:
@@ -1018,7 +1054,7 @@ def simulate(
     Parameters
     ----------
     spec : ControllerSpec
-        Controller and gains.
+        Controller and gains (:class:`~flexjoint.arm.ArmGains` for an n-link arm).
     reference : str or Reference
         ``"step"`` (default), ``"sine"``, ``"square"`` or a :class:`Reference`. The
         default step returns to 0 at 10 s (the paper's); for a longer episode with a
@@ -1028,9 +1064,12 @@ def simulate(
     seed : int
         Disturbance seed, ``0 … 2**63 - 1``.
     plant : PlantParams, optional
-        Plant parameters (the paper's by default).
+        Plant parameters (the paper's by default). An :class:`~flexjoint.arm.ArmParams`
+        simulates the n-link arm and returns an :class:`~flexjoint.arm.simulate.ArmTrajectory`
+        (per-joint references and signals; the reference ``"step"`` then steps joint 1 to
+        1.0 rad and every further joint to 0.5 rad).
     x0 : array_like, shape (4,), optional
-        Initial state; zero by default.
+        Initial state; zero by default (``(4n,)`` for an arm).
     config : SimConfig, optional
         Time grid and integrator.
 
@@ -1040,6 +1079,11 @@ def simulate(
         For bad input, including batch-shaped input (several initial states or plants),
         which :func:`simulate_batch` takes.
     """
+    from .arm.simulate import is_arm_request, simulate_arm
+
+    if is_arm_request(spec, plant):  # the n-link arm (docs/arm.md)
+        return simulate_arm(spec, plant=plant, reference=reference, disturbance=disturbance,  # type: ignore[arg-type]
+                            seed=seed, x0=x0, config=config)
     if isinstance(spec, Sequence) and not isinstance(spec, str) and spec and all(
             isinstance(s, ControllerSpec) for s in spec):
         raise ConfigError(
