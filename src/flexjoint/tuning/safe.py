@@ -283,23 +283,30 @@ class SafeBOTuner(Tuner):
         from ..controllers import GAIN_FIELDS
 
         self._margin = margin
-        self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
-        self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
+        # Arm hook: a search space with its own batch stability check (the n-link arm's,
+        # flexjoint.arm.tuning.ArmSearchSpace.stability_check) certifies its candidates itself.
+        self._space_check = getattr(space, "stability_check", None)
+        if self._space_check is None:
+            self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
+            self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
         self._context: dict[str, Any] = {}
         self._engine = SafeBayesTuner(
             space.names, space.lower, space.upper, self.seed, constraint=self._certified,
             budget=horizon, n_init=n_init, n_candidates=n_cand,
         )
 
-    def bind(self, *, plant: Any = None, config: Any = None, set_point: float = 1.0) -> None:
-        """Certify against this plant (PlantParams), SimConfig and set point (rad)."""
-        ctx: dict[str, Any] = {"plant": plant, "set_point": float(set_point)}
+    def bind(self, *, plant: Any = None, config: Any = None, set_point: Any = 1.0) -> None:
+        """Certify against this plant (PlantParams), SimConfig and set point (rad; per joint for an arm)."""
+        point = float(set_point) if np.ndim(set_point) == 0 else tuple(float(v) for v in set_point)  # arm hook
+        ctx: dict[str, Any] = {"plant": plant, "set_point": point}
         if config is not None:
             ctx.update(method=config.discretization, control_period=config.control_period, dt=config.dt,
                        e_domain=config.e_domain, de_domain=config.de_domain)
         self._context = ctx
 
     def _certified(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        if self._space_check is not None:  # arm hook (see __init__)
+            return np.asarray(self._space_check(x, margin=self._margin, **self._context), dtype=np.bool_)
         from ..analysis import is_stable_batch
 
         gains = np.repeat(self._base[None, :], x.shape[0], axis=0)
