@@ -1,7 +1,7 @@
 """flexjoint: fuzzy cascaded PD control of under-actuated flexible-joint manipulators.
 
-Importing the package registers the Gymnasium environment
-``flexjoint/FlexibleJoint-v0`` and nothing more.
+Importing the package registers the Gymnasium environments
+``flexjoint/FlexibleJoint-v0`` and ``flexjoint/FlexibleJointArm-v0`` and nothing more.
 """
 
 from __future__ import annotations
@@ -56,3 +56,8 @@ from .env import register_envs as _register_envs
 
 __all__ += ["FlexibleJointEnv"]
 _register_envs()
+
+# The n-link arm's environment (flexjoint.arm.env): flexjoint/FlexibleJointArm-v0.
+from .arm.env import register_arm_env as _register_arm_env  # noqa: E402
+
+_register_arm_env()
