@@ -296,9 +296,36 @@ print(json.dumps({"serial": best(lambda: run_batch_serial(*big)) / B, "single": 
 """
 
 
+#: Timing snippet for a baseline with the reshaped kernel API (``compiled_kernel`` and the packed
+#: episode spec): this file's :class:`Packed`, imported with the baseline's flexjoint.
+_BASELINE_SNIPPET_SPEC = r"""
+import importlib.util, json, sys, time
+spec = importlib.util.spec_from_file_location("bench_kernel_baseline", sys.argv[4])
+mod = importlib.util.module_from_spec(spec)
+sys.modules[spec.name] = mod
+spec.loader.exec_module(mod)
+B, calls, repeats = (int(v) for v in sys.argv[1:4])
+big, one = mod.Packed(B), mod.Packed(1)
+big.run(); one.run()
+def loop():
+    for i in range(calls):
+        one.inp.seed[0] = i
+        one.run()
+print(json.dumps({"serial": mod.best_of(repeats, big.run, time.process_time) / B,
+                  "single": mod.best_of(repeats, loop, time.process_time) / calls}))
+"""
+
+
 def time_baseline(src: str, B: int, calls: int, repeats: int, rounds: int) -> tuple[dict, dict]:
-    """Per-episode CPU times of this kernel and of the kernel in ``src``, alternating ``rounds`` times."""
+    """Per-episode CPU times of this kernel and of the kernel in ``src``, alternating ``rounds`` times.
+
+    A baseline with the reshaped kernel (``compiled_kernel``) runs this file's :class:`Packed`;
+    an older one the ``run_batch_serial`` snippet.
+    """
     env = {**os.environ, "PYTHONPATH": src}
+    reshaped = "def compiled_kernel" in (Path(src) / "flexjoint" / "kernel.py").read_text(encoding="utf-8")
+    snippet = [_BASELINE_SNIPPET_SPEC, str(B), str(calls), str(repeats), str(Path(__file__).resolve())] \
+        if reshaped else [_BASELINE_SNIPPET, str(B), str(calls), str(repeats)]
     mine = Packed(B)
     one = Packed(1)
     mine.run()
@@ -313,8 +340,7 @@ def time_baseline(src: str, B: int, calls: int, repeats: int, rounds: int) -> tu
     for _ in range(rounds):
         ours["serial"] = min(ours["serial"], best_of(repeats, mine.run, time.process_time) / B)
         ours["single"] = min(ours["single"], best_of(repeats, loop, time.process_time) / calls)
-        out = subprocess.run([sys.executable, "-c", _BASELINE_SNIPPET, str(B), str(calls), str(repeats)],
-                             env=env, capture_output=True, text=True, check=True)
+        out = subprocess.run([sys.executable, "-c", *snippet], env=env, capture_output=True, text=True, check=True)
         got = json.loads(out.stdout.strip().splitlines()[-1])
         theirs = {k: min(theirs[k], got[k]) for k in theirs}
     return ours, theirs

@@ -86,6 +86,28 @@ def test_stability_check_is_the_batch_check_at_every_configuration():
     assert got[0] and got[1] and not got[2]
 
 
+#: A gain set stable at the set point (ρ = 0.91) but not at (1.0, 1.5) (ρ = 1.18): its step diverges.
+SWEEP_CATCHES = {"kp1_j1": 116.99202604585001, "kd1_j1": 16.84608554401352, "kp2_j1": 150.0,
+                 "kd2_j1": 13.611598802844359, "kp1_j2": 48.619239957406066, "kd1_j2": 5.662218389520751,
+                 "kp2_j2": 110.51583946335998, "kd2_j2": 10.419760279720728}
+#: An underdamped high-gain set every swept linearization passes, whose one-radian step still diverges.
+SWEEP_MISSES = {"kp1_j1": 144.01836545702955, "kd1_j1": 6.226477462279984, "kp2_j1": 146.34836036419776,
+                "kd2_j1": 6.3039773728766315, "kp1_j2": 140.96215579537042, "kd1_j2": 7.849391330783333,
+                "kp2_j2": 81.6236658540122, "kd2_j2": 8.096940523306525}
+
+
+def test_the_sweep_and_its_limit():
+    space = arm_default_space("pd-pd", 2)
+    for params, swept in ((SWEEP_CATCHES, False), (SWEEP_MISSES, True)):
+        x = space.to_vector(params)[None, :]
+        assert space.stability_check(x, 0.05, plant=TWO, sweep=False)[0]
+        assert space.stability_check(x, 0.05, plant=TWO)[0] == swept
+        assert simulate(space.spec(params), plant=TWO).diverged
+    g = space.gains_array([SWEEP_CATCHES])
+    assert arm_spectral_radius_batch("pd-pd", g, TWO, [1.0, 0.5])[0] < 0.92
+    assert arm_spectral_radius_batch("pd-pd", g, TWO, [1.0, 1.5])[0] > 1.1
+
+
 def test_safe_bo_asks_only_certified_arm_gains():
     space = arm_default_space("pd-pd", 2)
     tuner = make_tuner("safe-bo", space, seed=3, budget=20)

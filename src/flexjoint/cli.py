@@ -1,6 +1,6 @@
 """Command-line interface (SPEC.md §8).
 
-``flexjoint simulate | analyze | tune | reproduce``. ``--json`` prints one strict JSON
+``flexjoint simulate | analyze | tune | reproduce | arm``. ``--json`` prints one strict JSON
 object on standard output and nothing else there. Every deliberate error
 (:class:`flexjoint.errors.FlexjointError`) and every usage error prints one line
 ``flexjoint: error: …`` on standard error and exits with status 2.
@@ -103,9 +103,13 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS, help="controller")
     p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="gains: 'paper' (the paper's tuned values) or a TOML gains file")
-    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
-                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
+    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|two-link|FILE.toml",
+                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu; or an n-link "
+                        "arm: 'two-link' or a TOML file with an [arm] table (docs/arm.md)")
     add_reference_arguments(p, switch_follows_duration=True)
+    p.add_argument("--targets", type=float, nargs="+", default=None, metavar="Q",
+                   help="arm: reference amplitude (step height, sine/square amplitude, quintic target) of each "
+                        "joint, rad (default: 1.0 for joint 1, 0.5 for the others)")
     add_disturbance_arguments(p)
     p.add_argument("--seed", type=int, default=0, help="disturbance seed, 0 … 2**63-1")
     p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
@@ -113,8 +117,9 @@ def _add_simulate(sub: Any) -> None:
     p.add_argument("--dt", type=float, default=0.005, help="Euler (integration) step, s")
     p.add_argument("--control-period", type=float, default=0.05, help="control period Tc, s")
     p.add_argument("--duration", type=float, default=10.0, help="episode length, s")
-    p.add_argument("--x0", type=float, nargs=4, default=None, metavar=("X1", "X2", "X3", "X4"),
-                   help="initial state (rad, rad/s, rad, rad/s) (default: 0 0 0 0)")
+    p.add_argument("--x0", type=float, nargs="+", default=None, metavar="X",
+                   help="initial state: X1 X2 X3 X4 (rad, rad/s, rad, rad/s); for an n-link arm 4 n values "
+                        "q, qdot, theta, thetadot of each joint (default: zero)")
     p.add_argument("--output", type=path_arg, default=None, metavar="DIR",
                    help="write trajectory.csv, states.csv, run.json, gains.toml and the figure as "
                         "trajectory.png and trajectory.svg into DIR, then manifest.json (written last: "
@@ -126,10 +131,17 @@ def _add_simulate(sub: Any) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     from ._cliargs import disturbance_from_args, reference_from_args
     from ._output import MANIFEST, OutputSet
+    from .arm.cli import is_arm_plant, run_arm_simulate, x0_from_args
     from .controllers import load_gains
     from .plant import load_plant
     from .simulate import SimConfig, simulate
 
+    if is_arm_plant(args.plant):  # an n-link arm (flexjoint.arm.cli)
+        return run_arm_simulate(args)
+    if args.targets is not None:
+        raise ConfigError("--targets sets the joints of an arm; give --plant two-link or an [arm] file, "
+                          "or use --ref-amplitude for the single link")
+    args.x0 = x0_from_args(args.x0, 4, "X1 X2 X3 X4")
     spec = load_gains(args.gains, args.controller)
     plant = load_plant(args.plant)
     dist = disturbance_from_args(args)
@@ -187,9 +199,13 @@ def _add_analyze(sub: Any) -> None:
     p.add_argument("--controller", default="pd-pd", choices=CONTROLLERS, help="controller")
     p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="gains: 'paper' (the paper's tuned values) or a TOML gains file")
-    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
-                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
-    p.add_argument("--set-point", type=float, default=1.0, help="link-angle set point, rad")
+    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|two-link|FILE.toml",
+                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu; or an n-link "
+                        "arm: 'two-link' or a TOML file with an [arm] table (docs/arm.md)")
+    p.add_argument("--set-point", type=float, default=None, help="link-angle set point, rad (default: 1.0)")
+    p.add_argument("--targets", type=float, nargs="+", default=None, metavar="Q",
+                   help="arm: joint-space set point, one angle per joint, rad (default: 1.0 for joint 1, "
+                        "0.5 for the others)")
     p.add_argument("--bounds", type=float, nargs=4, default=(0.0, 0.0, 0.0, 0.0),
                    metavar=("L11", "L12", "L21", "L22"),
                    help="Theorem 1's disturbance Lipschitz bounds")
@@ -200,12 +216,19 @@ def _add_analyze(sub: Any) -> None:
 def _run_analyze(args: argparse.Namespace) -> int:
     from ._validate import as_real
     from .analysis import analyze, analyze_to_json
+    from .arm.cli import is_arm_plant, run_arm_analyze
     from .controllers import load_gains
     from .plant import load_plant
 
+    if is_arm_plant(args.plant):  # an n-link arm (flexjoint.arm.cli)
+        return run_arm_analyze(args)
+    if args.targets is not None:
+        raise ConfigError("--targets is an arm's set point; give --plant two-link or an [arm] file, "
+                          "or use --set-point for the single link")
     spec = load_gains(args.gains, args.controller)
     plant = load_plant(args.plant)
-    report = analyze(spec, plant=plant, set_point=as_real("--set-point", args.set_point),
+    set_point = 1.0 if args.set_point is None else args.set_point
+    report = analyze(spec, plant=plant, set_point=as_real("--set-point", set_point),
                      L=[as_real(f"--bounds {name}", v)
                         for name, v in zip(("L11", "L12", "L21", "L22"), args.bounds, strict=True)])
     if args.json:
@@ -237,6 +260,19 @@ def _add_reproduce(sub: Any) -> None:
     p.set_defaults(func=run_reproduce)
 
 
+def _add_arm(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
+    from .arm.report import add_arm_report_arguments, run_arm_report
+
+    p = sub.add_parser("arm", help="the two-link arm report: step, tuning, trajectory tracking",
+                       description="The two-link flexible-joint arm: default-gain step, safe-bo tuning of the "
+                                   "8-D pd-pd and 16-D FLR spaces against a DE reference, trajectory tracking, "
+                                   "stability (docs/arm.md).",
+                       formatter_class=DefaultsHelpFormatter)
+    add_arm_report_arguments(p)
+    p.set_defaults(func=run_arm_report)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``flexjoint`` argument parser."""
     from . import __version__
@@ -249,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_analyze(sub)
     _add_tune(sub)
     _add_reproduce(sub)
+    _add_arm(sub)
     return parser
 
 

@@ -10,6 +10,14 @@
   :class:`ArmGains` and :func:`load_arm_gains`.
 * :mod:`flexjoint.arm.symbolic` — the SymPy Lagrangian derivation.
 * :mod:`flexjoint.arm.analysis` — linearization, sampled-data maps, batch stability check.
+* :mod:`flexjoint.arm.kernel` — the arm's plant and controller families of the one batch
+  kernel (compile-time specializations for ``n = 1``, ``2`` and any ``n``).
+* :mod:`flexjoint.arm.simulate` — what :func:`flexjoint.simulate` and
+  :func:`flexjoint.simulate_batch` return for an :class:`ArmParams` plant
+  (:class:`~flexjoint.arm.simulate.ArmTrajectory`, per-joint references, names and metrics).
+* :mod:`flexjoint.arm.env` — the Gymnasium environment ``flexjoint/FlexibleJointArm-v0``.
+* :mod:`flexjoint.arm.tuning` — search spaces with the arm's stability check for ``safe-bo``,
+  the objective and the in-memory study; :mod:`flexjoint.arm.report` — ``flexjoint arm``.
 """
 
 from __future__ import annotations
