@@ -104,7 +104,7 @@ def test_array_source_refuses_bad_inputs() -> None:
     with pytest.raises(ConfigError, match="shared input"):
         run_episodes({"seeds": np.arange(3)}, {"record": True})
     with pytest.raises(ConfigError, match="outputs"):
-        run_episodes({"seeds": np.arange(3)}, {"controller": paper_preset("pd-pd")}, outputs=("energy",))
+        run_episodes({"seeds": np.arange(3)}, {"controller": paper_preset("pd-pd")}, outputs=("power",))
     with pytest.raises(ConfigError, match="chunk size"):
         run_episodes({"seeds": np.arange(3)}, {"controller": paper_preset("pd-pd")}, chunk_size=0)
 

@@ -222,7 +222,7 @@ def test_options_mirror_simulate() -> None:
     sim = {a.dest: a for a in sub.choices["simulate"]._actions}
     swp = {a.dest: a for a in sub.choices["sweep"]._actions}
     for dest, action in sim.items():
-        if dest in ("help", "output", "json"):
+        if dest in ("help", "output", "json", "targets"):  # --targets: n-link arms, which sweeps do not run
             continue
         assert dest in swp, dest
         assert swp[dest].default == action.default, dest

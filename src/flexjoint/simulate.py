@@ -425,9 +425,7 @@ class Trajectory:
 
     @property
     def signal_units(self) -> dict[str, str]:
-        """Unit of every named signal (:data:`SIGNAL_UNITS`, the controller family's own signals; per
-        joint for an arm).
-        """
+        """Unit of every named signal (:data:`SIGNAL_UNITS` and the family's own; per joint for an arm)."""
         units = dict(SIGNAL_UNITS)
         for name in self.signals:
             units.setdefault(name, _signal_unit(name))

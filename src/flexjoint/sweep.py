@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validate import as_real, path_arg
-from .controllers import CONTROLLERS, GAIN_FIELDS, ControllerSpec, controller_mode
+from .controllers import GAIN_FIELDS, ControllerSpec
 from .disturbances import Disturbance
 from .errors import ConfigError, ExecutionError, ParameterError
 from .execution import SCHEDULER_HELP, ChunkSizing, Executor, environment_signature
@@ -175,16 +175,43 @@ PARAMETERS: dict[str, SweepParameter] = {
 }
 
 
+def parameters_for(controller: str) -> dict[str, SweepParameter]:
+    """The names a sweep of ``controller`` can vary or fix.
+
+    :data:`PARAMETERS` for the paper's controllers; for another family its packed parameter
+    names (``flexjoint.families``) and the plant's.
+    """
+    from .families import controller_family
+
+    family = controller_family(controller)
+    if family.name == "cascade":
+        return PARAMETERS
+    if not family.param_names:
+        raise ConfigError(f"controller {controller!r} has no named parameters to sweep")
+    units = dict(family.signal_units)
+    gains = {n: SweepParameter(n, "gains", i, units.get(n, ""), f"{controller} parameter {n}")
+             for i, n in enumerate(family.param_names)}
+    return {**gains, **{n: p for n, p in PARAMETERS.items() if p.argument != "gains"}}
+
+
+def _used_names(controller: str) -> tuple[str, ...]:
+    from .families import controller_family
+
+    family = controller_family(controller)
+    return ControllerSpec.flat_fields(controller) if family.name == "cascade" else tuple(family.param_names)
+
+
 def _parameter(name: str, controller: str, option: str) -> SweepParameter:
-    if name not in PARAMETERS:
+    known = parameters_for(controller)
+    if name not in known:
         raise ConfigError(
-            f"{option}: unknown parameter {name!r}; choose from {', '.join(PARAMETERS)}"
+            f"{option}: unknown parameter {name!r}; choose from {', '.join(known)}"
         )
-    par = PARAMETERS[name]
-    if par.argument == "gains" and name not in ControllerSpec.flat_fields(controller):
+    par = known[name]
+    if par.argument == "gains" and name not in _used_names(controller):
         raise ConfigError(
             f"{option}: controller {controller} does not use {name}; it uses "
-            f"{', '.join(ControllerSpec.flat_fields(controller))}"
+            f"{', '.join(_used_names(controller))}"
         )
     return par
 
@@ -304,13 +331,17 @@ class SweepDefinition:
     fixed: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        controller_mode(self.controller)
-        from .controllers import paper_preset
+        from .controllers import load_gains
+        from .families import controller_family
 
-        gains = self.gains if self.gains is not None else paper_preset(self.controller)
-        if not isinstance(gains, ControllerSpec):
-            raise ConfigError(f"gains must be a ControllerSpec, got {type(gains).__name__}")
-        object.__setattr__(self, "gains", gains.with_controller(self.controller))
+        family = controller_family(self.controller)
+        gains = self.gains if self.gains is not None else load_gains("paper", self.controller)
+        if getattr(gains, "name", None) not in family.controllers:
+            raise ConfigError(f"gains must be a controller object of {self.controller!r}'s family, "
+                              f"got {type(gains).__name__}")
+        if isinstance(gains, ControllerSpec):
+            gains = gains.with_controller(self.controller)
+        object.__setattr__(self, "gains", gains)
         for name, kind in (("plant", PlantParams), ("reference", Reference), ("disturbance", Disturbance),
                            ("config", SimConfig)):
             if not isinstance(getattr(self, name), kind):
@@ -444,7 +475,8 @@ class SweepSource:
 
     def __init__(self, definition: SweepDefinition) -> None:
         d = definition
-        assert d.gains is not None
+        if d.gains is None:  # pragma: no cover - SweepDefinition always sets it
+            raise ConfigError("a sweep needs gains")
         self.definition = d
         self._axes = [a.values for a in d.grid]
         self._counts = tuple(a.count for a in d.grid)
@@ -456,18 +488,24 @@ class SweepSource:
         else:
             self._points = None
         fixed = dict(d.fixed)
-        gains = d.gains.to_array()
+        from .families import controller_family
+
+        self.parameters = parameters_for(d.controller)
+        pack = controller_family(d.controller).pack
+        if pack is None:  # pragma: no cover - every registered family packs its objects
+            raise ConfigError(f"controller {d.controller!r} cannot be swept")
+        gains = np.array(pack(d.gains), dtype=np.float64)
         plant = d.plant.to_array()
         for name, value in fixed.items():
-            par = PARAMETERS[name]
+            par = self.parameters[name]
             if par.argument == "gains" and par.column is not None:
                 gains[par.column] = value
             elif par.argument == "plant" and par.column is not None:
                 plant[par.column] = value
         self._base: dict[str, NDArray[np.float64]] = {"gains": gains, "plant": plant}
         self._scalars: dict[str, float] = {n: v for n, v in fixed.items()
-                                           if PARAMETERS[n].column is None}
-        varying = {PARAMETERS[n].argument for n in d.swept}
+                                           if self.parameters[n].column is None}
+        varying = {self.parameters[n].argument for n in d.swept}
         if d.randomize:
             varying.add("plant")
         self._varying = sorted(varying)
@@ -512,7 +550,7 @@ class SweepSource:
             rows = (np.tile(self._base[arg], (n, 1)) if arg in self._base
                     else np.full(n, self._scalars.get(arg, np.nan)))
             for name, vals in values.items():
-                par = PARAMETERS[name]
+                par = self.parameters[name]
                 if par.argument != arg:
                     continue
                 if par.column is None:
@@ -528,7 +566,7 @@ class SweepSource:
         n = self.definition.n_points
         rows = {arg: np.tile(base, (n, 1)) for arg, base in self._base.items()}
         for name, vals in self._at_points(np.arange(n, dtype=np.int64)).items():
-            par = PARAMETERS[name]
+            par = self.parameters[name]
             if par.argument in rows and par.column is not None:
                 rows[par.argument][:, par.column] = vals
         return rows["gains"], rows["plant"]
@@ -1119,7 +1157,8 @@ def plot_sweep(result: SweepResult, path: str | Path | None = None) -> Any:
         ax.plot(best[ax0.name], best[ax1.name], marker="*", color="white", mec="k", ms=13, ls="")
         handles.append(Line2D([], [], marker="*", color="white", mec="k", ms=11, ls="",
                               label=f"lowest cost {best['cost']:.4g} rad"))
-    p0, p1 = PARAMETERS[ax0.name], PARAMETERS[ax1.name]
+    known = parameters_for(d.controller)
+    p0, p1 = known[ax0.name], known[ax1.name]
     ax.set_xlabel(f"{ax0.name} ({p0.unit})")
     ax.set_ylabel(f"{ax1.name} ({p1.unit})")
     dist = d.disturbance.kind + (f", randomized plant ±{d.randomize:g} %" if d.randomize else "")
@@ -1159,6 +1198,7 @@ def _count(text: str, option: str) -> int:
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``sweep`` options to ``parser`` (the simulation options are ``simulate``'s)."""
     from ._cliargs import add_disturbance_arguments, add_reference_arguments
+    from .families import controller_names
     from .kernel import INTEGRATORS
 
     p = parser
@@ -1188,7 +1228,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object (summary)")
     # The simulation options of ``flexjoint simulate`` (same names, defaults and choices).
-    p.add_argument("--controller", default="fuzzy-fuzzy", choices=CONTROLLERS)
+    p.add_argument("--controller", default="fuzzy-fuzzy", choices=controller_names(),
+                   help="controller (the parameters of another family are its packed names, docs/baselines.md)")
     p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")

@@ -751,7 +751,8 @@ def add_benchmark_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars or log lines")
     p.add_argument("--scheduler", default=None, metavar="local:N|tcp://HOST:PORT",
                    help="run the evaluation batches on Dask: local:N worker processes started for the run, or "
-                        "a running scheduler (docs/distributed.md); results are identical to in-process")
+                        "a running scheduler (docs/distributed.md); results are identical to in-process "
+                        "(default: this process)")
     add_scenario_arguments(p, what=" In benchmark they describe one more scenario column.")
 
 

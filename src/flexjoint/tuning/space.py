@@ -393,7 +393,7 @@ def default_space(
 
     Notes
     -----
-    The paper's controllers: the SPEC.md §5 boxes (:data:`DEFAULT_BOUNDS`); for the fuzzy
+    The paper's controllers: the docs/method.md §5 boxes (:data:`DEFAULT_BOUNDS`); for the fuzzy
     variants this is the joint space of the four PD gains and the FLR bounds; the paper's
     protocol fixes the gains first (:func:`flr_space`). Another family (the classical
     baselines): its ``search_bounds``, with its ``search_fixed`` parameters held (the
