@@ -185,6 +185,11 @@ def _add_analyze(sub: Any) -> None:
     p.add_argument("--bounds", type=float, nargs=4, default=(0.0, 0.0, 0.0, 0.0),
                    metavar=("L11", "L12", "L21", "L22"),
                    help="Theorem 1's disturbance Lipschitz bounds (default 0 0 0 0)")
+    p.add_argument("--certify", action="store_true",
+                   help="certify the FLR gain box with Lyapunov LMIs (needs flexjoint[certify]); "
+                        "JSON key 'certificate'")
+    p.add_argument("--discretization", default=None, choices=("continuous", "zoh", "euler", "rk4", "all"),
+                   help="with --certify: the loop to certify (default all = continuous, zoh, euler)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_analyze)
 
@@ -195,15 +200,28 @@ def _run_analyze(args: argparse.Namespace) -> int:
     from .controllers import load_gains
     from .plant import load_plant
 
+    if args.discretization is not None and not args.certify:
+        raise ConfigError("--discretization selects what --certify certifies; add --certify")
     spec = load_gains(args.gains, args.controller)
     plant = load_plant(args.plant)
     report = analyze(spec, plant=plant, set_point=as_real("--set-point", args.set_point),
                      L=[as_real(f"--bounds {name}", v)
                         for name, v in zip(("L11", "L12", "L21", "L22"), args.bounds, strict=True)])
+    cert = None
+    if args.certify:
+        from .analysis import certify
+
+        cert = certify(spec, plant, report.set_point, args.discretization or "all")
     if args.json:
-        print(strict_json(analyze_to_json(report)))
+        out = analyze_to_json(report)
+        if cert is not None:
+            out["certificate"] = cert.to_json()
+        print(strict_json(out))
     else:
         print(report.summary())
+        if cert is not None:
+            print()
+            print(cert.summary())
     return 0
 
 

@@ -15,12 +15,28 @@ result is checked numerically against the compiled plant and control law.
 * :func:`region_of_attraction` — grid of initial states by batch simulation.
 * :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check.
 * :func:`analyze` → :class:`StabilityReport`; :func:`analyze_to_json` for the CLI.
+* :func:`certify` → :class:`Certificate` — Lyapunov LMIs over the FLR gain box
+  (continuous, ZOH and Euler loops; optional extra ``flexjoint[certify]``);
+  :func:`certify_batch` for many gain sets.
 
 See ``docs/stability.md`` for the derivation and the numbers.
 """
 
 from __future__ import annotations
 
+from .certify import (
+    CERTIFY_DISCRETIZATIONS,
+    BatchCertificate,
+    Certificate,
+    CertificateConstraint,
+    CertificateResult,
+    GainBox,
+    RegionEstimate,
+    certify,
+    certify_batch,
+    compare_region,
+    gain_box,
+)
 from .fast import effective_gains_batch, is_stable_batch, spectral_radius_batch
 from .linear import (
     DISCRETIZATIONS,
@@ -48,20 +64,30 @@ from .report import JSON_KEYS, StabilityReport, analyze, analyze_to_json, jsonab
 from .roa import STATE_NAMES, RegionOfAttraction, default_range, plot_regions, region_of_attraction
 
 __all__ = [
+    "CERTIFY_DISCRETIZATIONS",
     "DISCRETIZATIONS",
     "JSON_KEYS",
     "STATE_NAMES",
     "THEOREM1_NAMES",
+    "BatchCertificate",
+    "Certificate",
+    "CertificateConstraint",
+    "CertificateResult",
     "CornerResult",
     "DiscreteMap",
     "Equilibrium",
+    "GainBox",
     "Linearization",
     "PaperJacobian",
+    "RegionEstimate",
     "RegionOfAttraction",
     "StabilityReport",
     "TransferFunctionResult",
     "analyze",
     "analyze_to_json",
+    "certify",
+    "certify_batch",
+    "compare_region",
     "default_range",
     "discretize",
     "effective_gains_batch",
@@ -69,6 +95,7 @@ __all__ = [
     "exact_jacobians",
     "finite_difference_jacobians",
     "fuzzy_corners",
+    "gain_box",
     "is_stable_batch",
     "jsonable",
     "linearize",

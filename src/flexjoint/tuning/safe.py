@@ -257,6 +257,11 @@ class SafeBOTuner(Tuner):
         Episodes over which the local search narrows (default 150, the paper's budget).
         It is an option, not the study budget, so extending a study's budget replays
         the same history.
+    certificate : None, true, str or list of str
+        Also require the LMI certificate of the whole FLR gain box
+        (:func:`flexjoint.analysis.certify.tuner_constraint`; needs ``flexjoint[certify]``):
+        ``true`` for the study's own map, or ``"euler"``, ``"zoh"``, ``"continuous"``,
+        ``"all"`` or a list. Applies to controllers with a fuzzy regulator. Default off.
 
     The stability check uses the plant, set point and time grid the study binds with
     :meth:`bind` (the study's own); unbound, the paper's plant, a 1 rad set point and
@@ -264,10 +269,13 @@ class SafeBOTuner(Tuner):
     """
 
     name = "safe-bo"
-    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200, "horizon": 150}
+    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200, "horizon": 150,
+                                          "certificate": None}
 
     def __init__(self, space: SearchSpace, seed: int, budget: int, **options: Any) -> None:
         super().__init__(space, seed, budget, **options)
+        if self.options["certificate"] in (None, False):  # off: stored options stay those of earlier studies
+            del self.options["certificate"]
         margin = float(self.options["margin"])
         if not (math.isfinite(margin) and 0.0 <= margin < 1.0):
             raise ConfigError(f"safe-bo margin must lie in [0, 1), got {self.options['margin']!r}")
@@ -283,6 +291,10 @@ class SafeBOTuner(Tuner):
         from ..controllers import GAIN_FIELDS
 
         self._margin = margin
+        if "certificate" in self.options:  # a bad value or a missing solver fails here, before any episode
+            from ..analysis.certify import tuner_constraint
+
+            tuner_constraint(self.options["certificate"], space.controller, margin)
         self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
         self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
         self._context: dict[str, Any] = {}
@@ -304,7 +316,13 @@ class SafeBOTuner(Tuner):
 
         gains = np.repeat(self._base[None, :], x.shape[0], axis=0)
         gains[:, self._free] = x
-        return np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
+        ok = np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
+        if self.options.get("certificate") is not None:
+            from ..analysis.certify import tuner_constraint
+
+            ok &= tuner_constraint(self.options["certificate"], self.space.controller, self._margin,
+                                   **self._context)(gains, ok)
+        return ok
 
     @property
     def rejected(self) -> int:
