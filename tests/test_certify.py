@@ -425,10 +425,17 @@ def test_certificate_section_markdown_and_json() -> None:
     section = certificate_section({"published": {"pd-pd": paper_preset("pd-pd")}}, controllers=("pd-pd",),
                                   compare=False)
     assert certificate_markdown(section.data) == section.markdown
-    assert "## Stability certificate" in section.markdown and "| paper, published values | pd-pd | euler |" in \
+    assert "### Stability certificate" in section.markdown and "| paper, published values | pd-pd | euler |" in \
         section.markdown
     data = json.loads(strict_json(section.data))
     assert data["sets"]["published"]["pd-pd"]["certificate"]["euler"]["certified"] is True
+
+
+def test_certificate_section_without_solver_says_what_to_install(monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "cvxpy", None)
+    section = certificate_section({"published": {"pd-pd": paper_preset("pd-pd")}}, controllers=("pd-pd",))
+    assert section.data["available"] is False
+    assert "Not computed" in section.markdown and "flexjoint[certify]" in section.markdown
 
 
 def test_bad_input() -> None:

@@ -39,6 +39,7 @@ def test_every_promised_file(quick_run: Path) -> None:
     report = (quick_run / "report.md").read_text()
     for name in FIGURES:
         assert f"({name}.png)" in report, name
+    assert "### Stability certificate of the fuzzy loop" in report
     assert (quick_run / "studies" / "paper" / "stage1_pd-pd.sqlite").exists()
 
 
@@ -58,6 +59,13 @@ def test_results_agree_with_direct_calls(quick_run: Path) -> None:
     # The stability table equals `analyze` on the same gains.
     direct = analyze_to_json(analyze(paper_preset("fuzzy-fuzzy")))
     assert res["stability"]["published"]["fuzzy-fuzzy"] == json.loads(json.dumps(direct))
+    # The certificate section equals `certify` on the same gains.
+    from flexjoint.analysis import certify
+
+    cert = certify(paper_preset("fuzzy-fuzzy"), parameter_dependent="auto")
+    got = res["certificate"]["sets"]["published"]["fuzzy-fuzzy"]["certificate"]
+    for disc, r in cert.results.items():
+        assert got[disc]["certified"] == r.certified and got[disc]["decay_rate"] == r.decay_rate
     # The figure episode is seeded: the step figure's disturbance seed reproduces.
     seed = res["options"]["figure_seed"]
     traj = simulate(paper_preset("pd-pd"), disturbance=Disturbance("uniform"), seed=seed)
@@ -68,7 +76,7 @@ def test_rerun_resumes_and_gives_the_same_numbers(quick_run: Path) -> None:
     before = json.loads((quick_run / "results.json").read_text())
     assert main(["reproduce", "--quick", "--output", str(quick_run), "--no-progress"]) == 0
     after = json.loads((quick_run / "results.json").read_text())
-    for key in ("tuned_values", "evaluation", "stability"):
+    for key in ("tuned_values", "evaluation", "stability", "certificate"):
         assert after[key] == before[key], key
     # Resumed, not recomputed: the studies kept their episodes.
     for tuner, study in after["studies"].items():

@@ -357,6 +357,10 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     evaluation = {key: _evaluate(group, seeds) for key, group in specs.items()}
     run.log("[reproduce] stability analysis …")
     stability = _stability(specs)
+    run.log("[reproduce] stability certificate …")
+    from .analysis.certify import certificate_section
+
+    certificate = certificate_section(specs, quick=opts.quick).data
     run.log("[reproduce] figures …")
     figures: dict[str, Any] = {}
     figures["convergence"] = _convergence_figures(run, protocol)
@@ -378,6 +382,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "studies": {t: _study_summary(r) for t, r in protocol.items()},
         "evaluation": evaluation,
         "stability": stability,
+        "certificate": certificate,
         "single_pd": single_info,
         "flexjoint_not_tuned": not_tuned,
         "figures": figures,

@@ -204,6 +204,10 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add(_table(["set", "controller", "TF numerator", "TF denominator", "TF poles", "paper Jacobian eigs",
                 "… FLR worst case", "Theorem 1", "true loop eigs (continuous)", "ρ (ZOH)", "ρ (Euler)"], rows)
         + "\n")
+    if "certificate" in r:
+        from .analysis.certify import certificate_markdown
+
+        add(certificate_markdown(r["certificate"]))
 
     # ------------------------------------------------------------------ fuzzy
     add("## 7. Fuzzy regulators\n")

@@ -307,7 +307,9 @@ def _run(prob: Any, solvers: tuple[str, ...]) -> str | None:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                prob.solve(solver=name, **_SOLVER_OPTIONS.get(name, {}))
+                # warm_start=False: a fresh solver every time, so a result does not depend on what
+                # was solved before in the process (same inputs, same numbers)
+                prob.solve(solver=name, warm_start=False, **_SOLVER_OPTIONS.get(name, {}))
         except (cp.error.SolverError, ArithmeticError, ValueError, np.linalg.LinAlgError):
             continue
         if prob.status in ("optimal", "optimal_inaccurate"):

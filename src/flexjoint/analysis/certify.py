@@ -640,19 +640,16 @@ class Certificate:
                                 if pd.certified and pd.contraction is not None and pd.decay_rate is not None
                                 else "not found"))
             if r.region is not None:
-                reg = r.region
-                lines.append(f"{'':15}region of attraction: "
-                             + ("the whole state space" if reg.is_global else
-                                f"||x - x*||_P < {reg.level:.4g}: |x1 - x1*| <= {reg.extents[0]:.3g} rad, "
-                                f"|x2| <= {reg.extents[1]:.3g} rad/s, |x3 - x3*| <= {reg.extents[2]:.3g} rad, "
-                                f"|x4| <= {reg.extents[3]:.3g} rad/s"))
+                lines.append(f"{'':15}region of attraction (any regulator within the bounds): "
+                             + _region_text(r.region))
             loc = r.flr_aware
             if loc is not None:
                 if loc.certified and loc.region is not None and loc.contraction is not None:
-                    ext = loc.region.slice_extents()
-                    lines.append(f"{'':15}with the regulators' own outputs (input rectangle λ = {loc.scale:g}): "
-                                 f"contraction {loc.contraction:.6f}, region slice |x1 - x1*| <= {ext[0]:.3g} rad, "
-                                 f"|x2| <= {ext[1]:.3g} rad/s")
+                    same = r.region is not None and loc.region is r.region
+                    lines.append(f"{'':15}with the regulators' own outputs: "
+                                 + ("the same (the best input rectangle is the whole domain)" if same else
+                                    f"input rectangle λ = {loc.scale:g}, contraction {loc.contraction:.6f}, "
+                                    + _region_text(loc.region)))
                 else:
                     lines.append(f"{'':15}with the regulators' own outputs: not certified at any input rectangle")
             if r.reason:
@@ -660,6 +657,16 @@ class Certificate:
             if r.solver:
                 lines.append(f"{'':15}solver {r.solver}")
         return "\n".join(lines)
+
+
+def _region_text(reg: RegionEstimate) -> str:
+    if reg.is_global:
+        return "the whole state space"
+    e = reg.extents
+    sl = reg.slice_extents()
+    return (f"||x - x*||_P < {reg.level:.4g}, i.e. |x1 - x1*| <= {e[0]:.3g} rad, |x2| <= {e[1]:.3g} rad/s, "
+            f"|x3 - x3*| <= {e[2]:.3g} rad, |x4| <= {e[3]:.3g} rad/s; its slice at x3 = x3*, x4 = 0: "
+            f"|x1 - x1*| <= {sl[0]:.3g} rad, |x2| <= {sl[1]:.3g} rad/s")
 
 
 def _num(v: float | None) -> float | None:
@@ -1205,6 +1212,7 @@ def certify_local(
     config: Any = None,
     scales: Sequence[float] = LOCAL_SCALES,
     solver: str | None = None,
+    explore: bool = True,
 ) -> LocalCertificate:
     """Certify the simulated (Euler) loop with the regulators' actual outputs, with a region of attraction.
 
@@ -1223,6 +1231,9 @@ def certify_local(
     scales : sequence of float
         The ``λ`` in ``(0, 1]`` to try.
     solver : str, optional
+    explore : bool
+        At each ``λ``, also try Lyapunov matrices of slower decay for a larger region
+        (five LMI solves instead of one or none).
 
     Returns
     -------
@@ -1240,7 +1251,7 @@ def certify_local(
     solver_order(solver)
     _check_multiaffine()
     base = np.array([float(getattr(spec, g)) for g in _GAINS])
-    return _local_one(base, _flr_arrays(spec), p, x1e, control_period, dt, dom, lams, solver, True, None)
+    return _local_one(base, _flr_arrays(spec), p, x1e, control_period, dt, dom, lams, solver, bool(explore), None)
 
 
 def _config_domains(config: Any) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -1806,6 +1817,7 @@ def certificate_section(
     set_point: float = 1.0,
     *,
     compare: bool = True,
+    quick: bool = False,
 ) -> CertificateSection:
     """Certify every parameter set of the reproduction (all three discretizations).
 
@@ -1819,27 +1831,38 @@ def certificate_section(
     set_point : float
     compare : bool
         Also compare each Euler region-of-attraction estimate with simulation
-        (:func:`compare_region`, a 41 × 41 grid).
+        (:func:`compare_region`, a 41 × 41 grid; 21 × 21 with ``quick``).
+    quick : bool
+        Search the parameter-dependent Lyapunov function only where the quadratic one
+        fails (the slow part).
 
     Returns
     -------
     CertificateSection
-        ``data = {"set_point": …, "sets": {set: {controller: {"box": …, "certificate": {…},
-        "region_comparison": …}}}}``; ``markdown`` = :func:`certificate_markdown` of it.
+        ``data = {"available": True, "set_point": …, "sets": {set: {controller: {"box": …,
+        "certificate": {…}, "region_comparison": …}}}}``; ``markdown`` =
+        :func:`certificate_markdown` of it. Without the solver stack ``data`` is
+        ``{"available": False, "reason": …}`` and the section says what to install.
     """
+    try:
+        solver_order()
+    except ConfigError as exc:
+        data: dict[str, Any] = {"available": False, "reason": str(exc)}
+        return CertificateSection(markdown=certificate_markdown(data), data=data)
     sets: dict[str, Any] = {}
     for key, group in specs.items():
         sets[key] = {}
         for name in controllers:
             spec = group[name]
-            cert = certify(spec, plant, set_point, "all")
+            cert = certify(spec, plant, set_point, "all", parameter_dependent="auto" if quick else True)
             entry: dict[str, Any] = {"box": cert.box.to_dict(), "certificate": cert.to_json(),
                                      "region_comparison": None}
             reg = cert["euler"].region
             if compare and reg is not None:
-                entry["region_comparison"] = compare_region(spec, reg, plant, set_point, n=41).to_dict()
+                entry["region_comparison"] = compare_region(spec, reg, plant, set_point,
+                                                            n=21 if quick else 41).to_dict()
             sets[key][name] = entry
-    data = {"set_point": float(set_point), "controllers": list(controllers), "sets": sets}
+    data = {"available": True, "set_point": float(set_point), "controllers": list(controllers), "sets": sets}
     return CertificateSection(markdown=certificate_markdown(data), data=data)
 
 
@@ -1855,8 +1878,11 @@ def _fmt(v: Any, digits: int = 4) -> str:
 
 def certificate_markdown(data: Mapping[str, Any]) -> str:
     """Markdown of the report section from :func:`certificate_section`'s data (``results.json``)."""
+    if not data.get("available", True):
+        return ("### Stability certificate of the fuzzy loop\n\nNot computed: "
+                + str(data.get("reason", f"install the solver stack with {INSTALL_HINT}")) + "\n")
     lines = [
-        "## Stability certificate of the fuzzy loop\n",
+        "### Stability certificate of the fuzzy loop\n",
         "Each fuzzy regulator's output lies between its two bound singletons, so the gains in use stay in a "
         "box; around the set point the loop is a linear system whose matrix moves anywhere in that box, as "
         "fast as the regulators like. A common quadratic Lyapunov function for every vertex of the box (an "
