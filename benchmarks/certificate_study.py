@@ -50,7 +50,7 @@ import numpy as np
 
 from flexjoint import ControllerSpec, paper_preset
 from flexjoint.analysis import certify_batch, spectral_radius_batch, theorem1_conditions, worst_case_gains
-from flexjoint.analysis.certify import LOCAL_SCALES, RegionEstimate, certify_local
+from flexjoint.analysis.certificate import LOCAL_SCALES, RegionEstimate, certify_local
 from flexjoint.controllers import GAIN_FIELDS
 from flexjoint.plant import PlantParams
 from flexjoint.references import Reference

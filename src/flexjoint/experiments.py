@@ -358,7 +358,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     run.log("[reproduce] stability analysis …")
     stability = _stability(specs)
     run.log("[reproduce] stability certificate …")
-    from .analysis.certify import certificate_section
+    from .analysis.certificate import certificate_section
 
     certificate = certificate_section(specs, quick=opts.quick).data
     run.log("[reproduce] figures …")

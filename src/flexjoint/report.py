@@ -205,7 +205,7 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
                 "… FLR worst case", "Theorem 1", "true loop eigs (continuous)", "ρ (ZOH)", "ρ (Euler)"], rows)
         + "\n")
     if "certificate" in r:
-        from .analysis.certify import certificate_markdown
+        from .analysis.certificate import certificate_markdown
 
         add(certificate_markdown(r["certificate"]))
 

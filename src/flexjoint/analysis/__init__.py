@@ -24,7 +24,7 @@ See ``docs/stability.md`` for the derivation and the numbers.
 
 from __future__ import annotations
 
-from .certify import (
+from .certificate import (
     CERTIFY_DISCRETIZATIONS,
     BatchCertificate,
     Certificate,

@@ -1,15 +1,15 @@
 """Lyapunov LMIs for families of matrices, and their NumPy re-verification.
 
-The generic layer under :mod:`flexjoint.analysis.certify`: it knows matrices, not
+The generic layer under :mod:`flexjoint.analysis.certificate`: it knows matrices, not
 controllers.
 
 * :func:`common_lyapunov` — one quadratic Lyapunov function ``V(x) = xᵀ P x`` for a
   finite family of matrices (the vertices of a polytope), continuous time
-  (``Aᵀ P + P A ≼ -2 α P``) or discrete time (``Mᵀ P M ≼ r² P``, written in Schur
-  form ``[[r² P, Mᵀ P], [P M, P]] ≽ 0``), with the decay rate ``α`` maximized or the
-  contraction ``r`` minimized by bisection.
+  (``Aᵀ P + P A ≼ -2 α P``) or discrete time (``Mᵀ P M ≼ r² P``, an LMI in ``P`` for each
+  given ``M``; equivalent to the Schur form ``[[r² P, Mᵀ P], [P M, P]] ≽ 0``), with the
+  decay rate ``α`` maximized or the contraction ``r`` minimized by bisection.
 * :func:`parameter_dependent_lyapunov` — one ``P_i`` per vertex with
-  ``[[r² P_i, M_iᵀ P_j], [P_j M_i, P_j]] ≽ 0`` for every pair ``(i, j)``: the
+  ``M_iᵀ P_j M_i ≼ r² P_i`` for every pair ``(i, j)``: the
   poly-quadratic Lyapunov function ``V(x, ξ) = xᵀ (Σ ξ_i P_i) x`` of a discrete
   polytopic system with arbitrarily time-varying weights ``ξ``.
 * :func:`discrete_rates`, :func:`continuous_rates`, :func:`pair_rates` — what a
@@ -53,6 +53,7 @@ __all__ = [
     "continuous_rates",
     "discrete_rates",
     "multilinear_weights",
+    "necessary_condition",
     "pair_rates",
     "parameter_dependent_lyapunov",
     "solver_order",
@@ -78,6 +79,12 @@ def _cvxpy() -> Any:
     return cvxpy
 
 
+@lru_cache(maxsize=1)
+def _installed() -> frozenset[str]:
+    """CVXPY's installed solvers (asked once: the answer costs milliseconds and does not change)."""
+    return frozenset(_cvxpy().installed_solvers())
+
+
 def solver_order(solver: str | None = None) -> tuple[str, ...]:
     """The conic solvers to try, in order (a failing solver falls back to the next).
 
@@ -92,8 +99,8 @@ def solver_order(solver: str | None = None) -> tuple[str, ...]:
         CVXPY or the solver is not installed (the message names the extra to install),
         or ``solver`` is not one of :data:`SOLVERS`.
     """
-    cp = _cvxpy()
-    installed = set(cp.installed_solvers())
+    _cvxpy()
+    installed = _installed()
     if solver is not None:
         name = str(solver).upper()
         if name not in SOLVERS:
@@ -244,47 +251,82 @@ def switching_lower_bound(mats: ArrayLike, max_length: int = 3) -> tuple[float, 
     return best, seq
 
 
+def necessary_condition(mats: ArrayLike, level: float = 1.0) -> bool:
+    """A cheap test every discrete certificate at contraction ``level`` must pass.
+
+    If a norm (a quadratic one, or the parameter-dependent function of
+    :func:`parameter_dependent_lyapunov`, which certifies every weight sequence) proves
+    ``‖x(n+1)‖ ≤ level ‖x(n)‖`` for the polytope of the vertices ``M_i``, then every
+    product ``M_i M_j`` has spectral radius ``< level²`` and every midpoint
+    ``(M_i + M_j)/2`` (a constant weight) spectral radius ``< level``. False rejects the
+    family without solving an LMI; True decides nothing.
+    """
+    m = _as_mats(mats)
+    lev = float(level)
+    prod = (m[None, :] @ m[:, None]).reshape(-1, m.shape[1], m.shape[2])
+    mid = (0.5 * (m[None, :] + m[:, None])).reshape(-1, m.shape[1], m.shape[2])
+    return bool(np.max(np.abs(np.linalg.eigvals(prod))) < lev * lev
+                and np.max(np.abs(np.linalg.eigvals(mid))) < lev)
+
+
 # --------------------------------------------------------------------------- LMI problems
+
+
+def _congruence(cp: Any, Q: Any, P: Any, n: int) -> Any:
+    """``Mᵀ P M`` as ``reshape(Q vec(P))`` with the parameter ``Q = Mᵀ ⊗ Mᵀ`` (column-major vec).
+
+    Written this way the product is a parameter times a variable, so the problem
+    stays a disciplined parametrized program (``Mᵀ P M`` with ``M`` a parameter would not).
+    """
+    return cp.reshape(Q @ cp.vec(P, order="F"), (n, n), order="F")
+
+
+def _congruence_values(mats: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    return [np.kron(m.T, m.T) for m in mats]
 
 
 @lru_cache(maxsize=32)
 def _common_problem(kind: str, nv: int, n: int) -> tuple[Any, Any, Any, list[Any], Any]:
-    """The parametrized CVXPY problem of a common quadratic Lyapunov function (built once)."""
+    """The parametrized CVXPY problem of a common quadratic Lyapunov function (built once).
+
+    Discrete: ``r² P - M_vᵀ P M_v ≽ t I`` at each vertex, an ``n × n`` LMI in ``P``
+    (equivalent at the vertex to the Schur form ``[[r² P, M_vᵀ P], [P M_v, P]] ≽ 0``, which
+    carries the result to the whole box, and four times cheaper to solve). The
+    parameters are ``M_vᵀ ⊗ M_vᵀ`` (discrete) or ``F_v`` (continuous).
+    """
     cp = _cvxpy()
     P = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()
     level = cp.Parameter(nonneg=True) if kind == "discrete" else cp.Parameter()
-    mats = [cp.Parameter((n, n)) for _ in range(nv)]
+    shape = (n * n, n * n) if kind == "discrete" else (n, n)
+    mats = [cp.Parameter(shape) for _ in range(nv)]
     eye = np.eye(n)
     cons = [P >> t * eye, cp.trace(P) == n]
     for F in mats:
-        if kind == "discrete":
-            X = F.T @ P
-            blk = cp.bmat([[level * P, X], [X.T, P]])
-            cons.append(0.5 * (blk + blk.T) >> t * np.eye(2 * n))
-        else:
-            lhs = -(F.T @ P + P @ F + 2 * level * P)
-            cons.append(0.5 * (lhs + lhs.T) >> t * eye)
+        lhs = level * P - _congruence(cp, F, P, n) if kind == "discrete" else -(F.T @ P + P @ F + 2 * level * P)
+        cons.append(0.5 * (lhs + lhs.T) >> t * eye)
     prob = cp.Problem(cp.Maximize(t), cons)
     return prob, P, t, mats, level
 
 
 @lru_cache(maxsize=8)
 def _pd_problem(nv: int, n: int) -> tuple[Any, list[Any], Any, list[Any], Any]:
-    """The parametrized problem of a parameter-dependent (poly-quadratic) Lyapunov function."""
+    """The parametrized problem of a parameter-dependent (poly-quadratic) Lyapunov function.
+
+    ``r² P_i - M_iᵀ P_j M_i ≽ t I`` for every pair, with the parameters ``M_iᵀ ⊗ M_iᵀ``.
+    """
     cp = _cvxpy()
     Ps = [cp.Variable((n, n), symmetric=True) for _ in range(nv)]
     t = cp.Variable()
     level = cp.Parameter(nonneg=True)
-    mats = [cp.Parameter((n, n)) for _ in range(nv)]
+    mats = [cp.Parameter((n * n, n * n)) for _ in range(nv)]
     eye = np.eye(n)
     cons = [cp.sum([cp.trace(P) for P in Ps]) == n * nv]
     cons += [P >> t * eye for P in Ps]
     for i in range(nv):
         for j in range(nv):
-            X = mats[i].T @ Ps[j]
-            blk = cp.bmat([[level * Ps[i], X], [X.T, Ps[j]]])
-            cons.append(0.5 * (blk + blk.T) >> t * np.eye(2 * n))
+            lhs = level * Ps[i] - _congruence(cp, mats[i], Ps[j], n)
+            cons.append(0.5 * (lhs + lhs.T) >> t * eye)
     prob = cp.Problem(cp.Maximize(t), cons)
     return prob, Ps, t, mats, level
 
@@ -473,7 +515,9 @@ def common_lyapunov(
             prob, Pv, tv, params, levp = _common_problem(kind, nv, n)
             T = T0
             Ti = np.linalg.inv(T)
-            setup.extend([order, prob, Pv, tv, params, levp, T, T[None] @ m @ Ti[None]])
+            scaled_m = T[None] @ m @ Ti[None]
+            values = _congruence_values(scaled_m) if kind == "discrete" else list(scaled_m)
+            setup.extend([order, prob, Pv, tv, params, levp, T, values])
         order, prob, Pv, tv, params, levp, T, scaled = setup
         # the problem is shared by every family of this size: set every parameter each time
         for prm, val in zip(params, scaled, strict=True):
@@ -549,8 +593,8 @@ def parameter_dependent_lyapunov(
     """A parameter-dependent (poly-quadratic) Lyapunov function of a discrete polytopic family.
 
     Finds ``P_1 … P_V ≻ 0`` with ``M_iᵀ P_j M_i ≼ r² P_i`` for every pair of vertices
-    ``(i, j)``, in the Schur form ``[[r² P_i, M_iᵀ P_j], [P_j M_i, P_j]] ≽ 0``, which is
-    affine in each ``P``. Summing over ``j`` with the next weights and over ``i`` with
+    ``(i, j)``; equivalently (Schur) ``[[r² P_i, M_iᵀ P_j], [P_j M_i, P_j]] ≽ 0``, which is
+    affine in each ``P`` and in ``M_i``. Summing over ``j`` with the next weights and over ``i`` with
     the current ones shows that ``V(x, ξ) = xᵀ (Σ_i ξ_i P_i) x`` contracts by ``r`` per
     step along ``x(n+1) = (Σ_i ξ_i(n) M_i) x(n)`` for *any* sequence of weights
     ``ξ(n)`` in the simplex. Taking every ``P_i = P`` gives back the common quadratic
@@ -596,7 +640,7 @@ def parameter_dependent_lyapunov(
     prob, Pvs, tv, params, levp = _pd_problem(nv, n)
     T = _scaling(m, "discrete")
     Ti = np.linalg.inv(T)
-    for prm, val in zip(params, T[None] @ m @ Ti[None], strict=True):
+    for prm, val in zip(params, _congruence_values(T[None] @ m @ Ti[None]), strict=True):
         prm.value = val
     solves = 0
     used: str | None = None

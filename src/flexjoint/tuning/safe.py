@@ -259,7 +259,7 @@ class SafeBOTuner(Tuner):
         the same history.
     certificate : None, true, str or list of str
         Also require the LMI certificate of the whole FLR gain box
-        (:func:`flexjoint.analysis.certify.tuner_constraint`; needs ``flexjoint[certify]``):
+        (:func:`flexjoint.analysis.certificate.tuner_constraint`; needs ``flexjoint[certify]``):
         ``true`` for the study's own map, or ``"euler"``, ``"zoh"``, ``"continuous"``,
         ``"all"`` or a list. Applies to controllers with a fuzzy regulator. Default off.
 
@@ -292,7 +292,7 @@ class SafeBOTuner(Tuner):
 
         self._margin = margin
         if "certificate" in self.options:  # a bad value or a missing solver fails here, before any episode
-            from ..analysis.certify import tuner_constraint
+            from ..analysis.certificate import tuner_constraint
 
             tuner_constraint(self.options["certificate"], space.controller, margin)
         self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
@@ -318,7 +318,7 @@ class SafeBOTuner(Tuner):
         gains[:, self._free] = x
         ok = np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
         if self.options.get("certificate") is not None:
-            from ..analysis.certify import tuner_constraint
+            from ..analysis.certificate import tuner_constraint
 
             ok &= tuner_constraint(self.options["certificate"], self.space.controller, self._margin,
                                    **self._context)(gains, ok)

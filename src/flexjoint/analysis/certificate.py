@@ -56,6 +56,7 @@ from ._lmi import (
     common_lyapunov,
     continuous_rates,
     discrete_rates,
+    necessary_condition,
     parameter_dependent_lyapunov,
     solver_label,
     solver_order,
@@ -1106,9 +1107,9 @@ def _box_vertices(lo: NDArray[np.float64], hi: NDArray[np.float64]) -> NDArray[n
 
 def _rectangle_level(
     P: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64], box: tuple[float, float, float, float],
-    p: PlantParams, x1e: float,
+    p: PlantParams, x1e: float, use: tuple[bool, bool] = (True, True),
 ) -> float:
-    """Largest ``s`` with ``{‖δ‖_P < s}`` inside the FLR input rectangle.
+    """Largest ``s`` with ``{‖δ‖_P < s}`` inside the input rectangle of the regulators in ``use``.
 
     ``e1 = -δ1``, ``e2 = -δ2``, ``e4 = -δ4``, and
     ``e3 = (1 - (I_l/k) κ1 - (m g l/k) sin x1*) δ1 - (I_l/k) κ2 δ2 - δ3 + (m g l/k) ψ(δ1)``
@@ -1116,7 +1117,10 @@ def _rectangle_level(
     """
     pinv = np.linalg.inv(0.5 * (P + P.T))
     sd = np.sqrt(np.diag(pinv))
-    s_max = min(box[0] / sd[0], box[1] / sd[1], box[3] / sd[3])
+    limits = ([box[0] / sd[0], box[1] / sd[1]] if use[0] else []) + ([box[3] / sd[3]] if use[1] else [])
+    s_max = min(limits) if limits else math.inf
+    if not use[1]:
+        return float(s_max)
     rows = []
     for k1 in (lo[0], hi[0]):
         for k2 in (lo[1], hi[1]):
@@ -1129,9 +1133,11 @@ def _rectangle_level(
         a = sd[0] * s
         return m3 * s + p.mgl / p.k * min(0.5 * a * a, min(a, 2.0) + sn * a)
 
-    if e3(s_max) <= box[2]:
+    if math.isfinite(s_max) and e3(s_max) <= box[2]:
         return float(s_max)
-    lo_s, hi_s = 0.0, float(s_max)
+    lo_s, hi_s = 0.0, float(s_max) if math.isfinite(s_max) else 1.0
+    while not math.isfinite(s_max) and e3(hi_s) <= box[2]:
+        hi_s *= 2
     for _ in range(60):
         mid = 0.5 * (lo_s + hi_s)
         lo_s, hi_s = (mid, hi_s) if e3(mid) <= box[2] else (lo_s, mid)
@@ -1175,7 +1181,8 @@ def _local_one(
             continue
         # With λ = 1 the rectangle is the whole input domain (inputs beyond it are clipped), so the
         # gains stay in G(1) whatever the state and no cut is needed.
-        level = reg.level if lam >= 1 else min(reg.level, _rectangle_level(reg.P, lo, hi, box, p, x1e))
+        level = reg.level if lam >= 1 else min(
+            reg.level, _rectangle_level(reg.P, lo, hi, box, p, x1e, (flr[0] is not None, flr[1] is not None)))
         pinv = np.linalg.inv(0.5 * (reg.P + reg.P.T))
         ext = level * np.sqrt(np.diag(pinv))
         ext.setflags(write=False)
@@ -1289,7 +1296,7 @@ def _method_text(disc: str, nv: int, grid: GridCheck | None, steps: int) -> str:
         lmi = "A(κ)ᵀP + P A(κ) ≼ -2αP"
         rate = "decay rate α maximized by bisection"
     else:
-        lmi = "[[r²P, M(κ)ᵀP], [P M(κ), P]] ≽ 0 (Schur form of M(κ)ᵀP M(κ) ≼ r²P)"
+        lmi = "M(κ)ᵀP M(κ) ≼ r²P (solved as an LMI in P at each vertex; its Schur form is multi-affine in κ)"
         rate = "contraction r minimized by bisection"
     text = (f"common quadratic Lyapunov function V = (x - x*)ᵀ P (x - x*) for {what}: LMI {lmi} at the "
             f"{nv} vertices of the gain box, {rate}. The matrix is multi-affine in the gains (checked "
@@ -1351,8 +1358,8 @@ def _certify_one(
         sol = common_lyapunov(mats, kind, solver=solver)
         if not sol.found:
             reason = ("no common quadratic Lyapunov function found: the LMI has no solution at "
-                      + ("contraction 1" if kind == "discrete" else "decay rate 0")
-                      + " (the family may still be stable; see parameter_dependent)")
+                      + ("contraction 1 (the family may still be stable; see parameter_dependent)"
+                         if kind == "discrete" else "decay rate 0 (the family may still be stable)"))
     P = None if sol is None or sol.P is None else sol.P
     found = sol is not None and sol.found and P is not None
     vertex_rates: dict[str, float] = {}
@@ -1583,9 +1590,11 @@ def certify_batch(
     """The certificate's verdict for many packed gain sets (no rate optimization).
 
     Each row is decided by the cheapest sufficient step: a vertex with spectral
-    radius ``≥ 1 - margin`` (or real part ``≥ -margin``) rejects it; a ``P`` from
-    ``pool`` (or the Lyapunov matrix of the box centre) that NumPy verifies at every
-    vertex accepts it; otherwise one LMI solve decides (its ``P`` joins the pool).
+    radius ``≥ 1 - margin`` (or real part ``≥ -margin``) rejects it, and so does, for a
+    discrete map, a product or midpoint of two vertex maps that contracts too little
+    (:func:`flexjoint.analysis._lmi.necessary_condition`); a ``P`` from ``pool`` (or the
+    Lyapunov matrix of the box centre) that NumPy verifies at every vertex accepts it;
+    otherwise one LMI solve decides (its ``P`` joins the pool).
 
     Parameters
     ----------
@@ -1646,6 +1655,8 @@ def certify_batch(
     if todo.size:
         solver_order(solver)
     for b in todo:
+        if kind == "discrete" and not necessary_condition(mats[b], level):
+            continue  # a product or a midpoint of two vertex maps already contracts too little
         sol = common_lyapunov(mats[b], kind, level=level, optimize=False, solver=solver, candidates=tuple(pl))
         solves += sol.solves
         if sol.found and sol.P is not None:

@@ -1,4 +1,4 @@
-"""Tests of flexjoint.analysis.certify: every certificate against an independent computation.
+"""Tests of flexjoint.analysis.certificate: every certificate against an independent computation.
 
 Independent references: SymPy (multi-affinity), the per-spec ``linearize``/``discretize``
 (matrices), multilinear interpolation and random interior points (the vertex argument),
@@ -27,10 +27,11 @@ from flexjoint.analysis import discretize, linearize, spectral_radius_batch
 from flexjoint.analysis._lmi import (
     common_lyapunov,
     multilinear_weights,
+    necessary_condition,
     parameter_dependent_lyapunov,
     switching_lower_bound,
 )
-from flexjoint.analysis.certify import (
+from flexjoint.analysis.certificate import (
     certificate_markdown,
     certificate_section,
     certify,
@@ -274,6 +275,7 @@ def test_random_families_certified_implies_no_divergent_product(seed: int, n: in
         assert not sol.found
     if sol.found:
         assert bound <= sol.rate + 1e-9
+        assert necessary_condition(mats, sol.rate * (1 + 1e-9))  # the cheap test never rejects a certified family
         x = rng.normal(size=(50, n))
         for _ in range(30):  # random switching: V decreases by rate² every step
             v = np.einsum("bi,ij,bj->b", x, sol.P, x)
