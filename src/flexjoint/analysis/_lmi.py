@@ -456,7 +456,7 @@ def common_lyapunov(
     *,
     level: float | None = None,
     optimize: bool = True,
-    tol: float = 5e-4,
+    tol: float = 1e-4,
     solver: str | None = None,
     candidates: tuple[NDArray[np.float64], ...] = (),
 ) -> LyapunovSolution:
