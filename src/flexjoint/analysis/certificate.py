@@ -1921,24 +1921,36 @@ def certificate_markdown(data: Mapping[str, Any]) -> str:
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     lines.append("")
     lines.append("Region of attraction of the simulated (Euler) loop from the certificate's level set, gravity "
-                 "bounded, against simulation on a grid of the (x1, x2) slice through the equilibrium:\n")
+                 "bounded, for any regulator within the bounds, against simulation on a grid of the (x1, x2) slice "
+                 "through the equilibrium (window: 1.5 times the estimate); last column: the region certified with "
+                 "the regulators' own outputs (input rectangle λ times the FLR domains):\n")
+    def size(reg: Mapping[str, Any]) -> str:
+        ext = reg["slice_x1_x2_extents"]
+        return "whole state space" if reg["global"] else f"±{_fmt(ext[0], 3)} rad × ±{_fmt(ext[1], 3)} rad/s"
+
     rrows = []
     for key, group in data["sets"].items():
         for name, entry in group.items():
-            reg = entry["certificate"].get("euler", {}).get("region_of_attraction")
+            eul = entry["certificate"].get("euler", {})
+            reg = eul.get("region_of_attraction")
+            loc = eul.get("flr_aware")
             cmpd = entry.get("region_comparison")
-            if reg is None:
-                rrows.append([_SET_TITLES.get(key, key), name, "not certified", "—", "—", "—"])
-                continue
-            ext = reg["slice_x1_x2_extents"]
-            size = "whole state space" if reg["global"] else f"±{_fmt(ext[0], 3)} rad × ±{_fmt(ext[1], 3)} rad/s"
+            if loc is None:
+                own = "— (no regulator)"
+            elif not loc["certified"]:
+                own = "not certified"
+            elif reg is not None and loc["scale"] == 1.0:
+                own = "the same"
+            else:
+                own = f"λ = {loc['scale']:g}: {size(loc['region_of_attraction'])}"
             rrows.append([
-                _SET_TITLES.get(key, key), name, size, _fmt(reg["contraction"], 4),
+                _SET_TITLES.get(key, key), name, "not certified" if reg is None else size(reg),
+                "—" if reg is None else _fmt(reg["contraction"], 4),
                 "—" if cmpd is None else f"{cmpd['inside_converged']}/{cmpd['inside']}",
-                "—" if cmpd is None else f"{100 * cmpd['captured']:.1f} %",
+                "—" if cmpd is None else f"{100 * cmpd['captured']:.1f} %", own,
             ])
     rh = ["set", "controller", "estimate (x1, x2 slice)", "contraction inside", "grid points inside that converge",
-          "share of the simulated region"]
+          "share of the simulated window", "with the regulators' own outputs"]
     lines.append("| " + " | ".join(rh) + " |")
     lines.append("|" + "---|" * len(rh))
     lines += ["| " + " | ".join(r) + " |" for r in rrows]
