@@ -443,6 +443,10 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
                   **{key: _evaluate(specs[key], seeds) for key in ("paper_protocol", "flexjoint")}}
     stability = {"published": stab_published,
                  **_stability({key: specs[key] for key in ("paper_protocol", "flexjoint")})}
+    run.log("[reproduce] stability certificate …")
+    from .analysis.certificate import certificate_section
+
+    certificate = certificate_section(specs, quick=opts.quick).data
     figures["convergence"] = _convergence_figures(run, protocol)
     figures["single_pd"], single_info = _single_pd_figure(run, specs)
     figures["better_tuning"] = _better_tuning_figure(run, specs)
@@ -463,6 +467,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "studies": studies,
         "evaluation": evaluation,
         "stability": stability,
+        "certificate": certificate,
         "single_pd": single_info,
         "flexjoint_not_tuned": not_tuned,
         "paper_comparison": [r.to_dict() for r in rows],

@@ -207,6 +207,10 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
             "one 10 s episode per grid point; green converges to within 1e-3 of the equilibrium. "
             + "; ".join(f"{PAPER_NAMES[c]}: {100 * d['fraction']:.1f} % of the {d['grid'][0]} × {d['grid'][1]} grid "
                         f"converges, {100 * d['diverged_fraction']:.1f} % diverges" for c, d in roa.items()) + ".\n")
+    if "certificate" in r:
+        from .analysis.certificate import certificate_markdown
+
+        add(certificate_markdown(r["certificate"]))
 
     # ------------------------------------------------------------------ fuzzy
     add("## 7. Fuzzy regulators\n")

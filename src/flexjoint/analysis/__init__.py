@@ -20,6 +20,9 @@ result is checked numerically against the compiled plant and control law.
   :func:`analyze_baseline` → :class:`BaselineReport`; for every controller
   :func:`family_spectral_radius_batch` / :func:`family_is_stable_batch` (the one batch
   stability check) and :func:`loop_margins` (gain and phase margins, python-control).
+* :func:`certify` → :class:`Certificate` — Lyapunov LMIs over the FLR gain box
+  (continuous, ZOH and Euler loops; optional extra ``flexjoint[certify]``);
+  :func:`certify_batch` for many gain sets.
 
 See ``docs/stability.md`` for the derivation and the numbers.
 """
@@ -35,6 +38,18 @@ from .baselines import (
     linearize_baseline,
     loop_margins,
     margins_of,
+from .certificate import (
+    CERTIFY_DISCRETIZATIONS,
+    BatchCertificate,
+    Certificate,
+    CertificateConstraint,
+    CertificateResult,
+    GainBox,
+    RegionEstimate,
+    certify,
+    certify_batch,
+    compare_region,
+    gain_box,
 )
 from .fast import effective_gains_batch, is_stable_batch, spectral_radius_batch
 from .linear import (
@@ -64,23 +79,33 @@ from .report import JSON_KEYS, StabilityReport, analyze, analyze_to_json, jsonab
 from .roa import STATE_NAMES, RegionOfAttraction, default_range, plot_regions, region_of_attraction
 
 __all__ = [
+    "CERTIFY_DISCRETIZATIONS",
     "DISCRETIZATIONS",
     "JSON_KEYS",
     "STATE_NAMES",
     "THEOREM1_NAMES",
     "BaselineReport",
+    "BatchCertificate",
+    "Certificate",
+    "CertificateConstraint",
+    "CertificateResult",
     "CornerResult",
     "DiscreteMap",
     "Equilibrium",
+    "GainBox",
     "Linearization",
     "LoopMargins",
     "PaperJacobian",
+    "RegionEstimate",
     "RegionOfAttraction",
     "StabilityReport",
     "TransferFunctionResult",
     "analyze",
     "analyze_baseline",
     "analyze_to_json",
+    "certify",
+    "certify_batch",
+    "compare_region",
     "default_range",
     "discretize",
     "effective_gains_batch",
@@ -90,6 +115,7 @@ __all__ = [
     "family_spectral_radius_batch",
     "finite_difference_jacobians",
     "fuzzy_corners",
+    "gain_box",
     "is_stable_batch",
     "jsonable",
     "linearize",

@@ -257,6 +257,11 @@ class SafeBOTuner(Tuner):
         Episodes over which the local search narrows (default 150, the paper's budget).
         It is an option, not the study budget, so extending a study's budget replays
         the same history.
+    certificate : None, true, str or list of str
+        Also require the LMI certificate of the whole FLR gain box
+        (:func:`flexjoint.analysis.certificate.tuner_constraint`; needs ``flexjoint[certify]``):
+        ``true`` for the study's own map, or ``"euler"``, ``"zoh"``, ``"continuous"``,
+        ``"all"`` or a list. Applies to controllers with a fuzzy regulator. Default off.
 
     The stability check uses the plant, set point and time grid the study binds with
     :meth:`bind` (the study's own); unbound, the paper's plant, a 1 rad set point and
@@ -264,10 +269,13 @@ class SafeBOTuner(Tuner):
     """
 
     name = "safe-bo"
-    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200, "horizon": 150}
+    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200, "horizon": 150,
+                                          "certificate": None}
 
     def __init__(self, space: SearchSpace, seed: int, budget: int, **options: Any) -> None:
         super().__init__(space, seed, budget, **options)
+        if self.options["certificate"] in (None, False):  # off: stored options stay those of earlier studies
+            del self.options["certificate"]
         margin = float(self.options["margin"])
         if not (math.isfinite(margin) and 0.0 <= margin < 1.0):
             raise ConfigError(f"safe-bo margin must lie in [0, 1), got {self.options['margin']!r}")
@@ -281,6 +289,10 @@ class SafeBOTuner(Tuner):
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
             raise ConfigError(f"safe-bo horizon must be a positive integer, got {horizon!r}")
         self._margin = margin
+        if "certificate" in self.options:  # a bad value or a missing solver fails here, before any episode
+            from ..analysis.certificate import tuner_constraint
+
+            tuner_constraint(self.options["certificate"], space.controller, margin)
         # Arm hook: a search space with its own batch stability check (the n-link arm's,
         # flexjoint.arm.tuning.ArmSearchSpace.stability_check) certifies its candidates itself.
         self._space_check = getattr(space, "stability_check", None)
@@ -312,7 +324,13 @@ class SafeBOTuner(Tuner):
 
         gains = np.repeat(self._base[None, :], x.shape[0], axis=0)
         gains[:, self._free] = x
-        return np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
+        ok = np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
+        if self.options.get("certificate") is not None:
+            from ..analysis.certificate import tuner_constraint
+
+            ok &= tuner_constraint(self.options["certificate"], self.space.controller, self._margin,
+                                   **self._context)(gains, ok)
+        return ok
 
     @property
     def rejected(self) -> int:
