@@ -222,7 +222,8 @@ def test_options_mirror_simulate() -> None:
     sim = {a.dest: a for a in sub.choices["simulate"]._actions}
     swp = {a.dest: a for a in sub.choices["sweep"]._actions}
     for dest, action in sim.items():
-        if dest in ("help", "output", "json", "targets"):  # --targets: n-link arms, which sweeps do not run
+        # --targets: n-link arms, which sweeps do not run; --randomize: the sweep's own (a percentage)
+        if dest in ("help", "output", "json", "targets", "randomize"):
             continue
         assert dest in swp, dest
         assert swp[dest].default == action.default, dest

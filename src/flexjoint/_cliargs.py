@@ -198,12 +198,13 @@ SCENARIO_OPTIONS: tuple[str, ...] = (
 )
 
 
-def add_scenario_arguments(p: argparse.ArgumentParser, *, what: str = "") -> None:
+def add_scenario_arguments(p: argparse.ArgumentParser, *, what: str = "", randomize: bool = True) -> None:
     """Add the real-machine options (docs/scenarios.md) to ``p`` as one option group.
 
     ``--scenario NAME`` starts from a named scenario (:func:`flexjoint.scenarios.scenario_table`);
     every other option given replaces that one value of it (the rule is stated in ``--help``).
-    ``what`` ends the group's description (e.g. where the scenario applies).
+    ``what`` ends the group's description (e.g. where the scenario applies). Without
+    ``randomize`` the group leaves ``--randomize`` to the command (``sweep`` has its own).
     """
     from .scenarios import SCENARIOS
 
@@ -236,10 +237,11 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, what: str = "") -> Non
                         "--plant layout (any of g, m, l, I_l, I_m, k, mu; missing keys take the paper's "
                         "values, unknown keys are an error) (default: the scenario's, the simulated "
                         "plant's nominal parameters)")
-    g.add_argument("--randomize", default=None, metavar="PCT|FILE.toml",
-                   help="draw each episode's true plant around the nominal one: uniform ±PCT %% on m, l, "
-                        "I_l, I_m, k, mu, or per-parameter distributions in a TOML file; the controller "
-                        "keeps the nominal model (default: the scenario's, none)")
+    if randomize:
+        g.add_argument("--randomize", default=None, metavar="PCT|FILE.toml",
+                       help="draw each episode's true plant around the nominal one: uniform ±PCT %% on m, l, "
+                            "I_l, I_m, k, mu, or per-parameter distributions in a TOML file; the controller "
+                            "keeps the nominal model (default: the scenario's, none)")
 
 
 def _naming(option: str, call: Any, *args: Any) -> Any:
@@ -290,7 +292,7 @@ def scenario_from_args(args: argparse.Namespace, config: Any = None) -> Any:
     if args.model_plant is not None:
         changes["model_plant"] = _naming("--model-plant", load_plant, args.model_plant)
         changes["model_scale"] = None
-    if args.randomize is not None:
+    if isinstance(getattr(args, "randomize", None), str):  # the group's --randomize (sweep has its own)
         changes["randomize"] = _naming("--randomize", Randomization.from_name, args.randomize)
     scen = base
     for field_name, value in changes.items():  # one at a time, so a bad value names its own option

@@ -313,6 +313,9 @@ class SweepDefinition:
     samples : int
         Episodes per point.
     fixed : tuple of (str, float)
+    scenario : Scenario or str, optional
+        Real-machine effects of every episode (:mod:`flexjoint.scenarios`); its plant
+        randomization, if any, is drawn per episode as ``randomize`` is (give one of the two).
     """
 
     controller: str = "fuzzy-fuzzy"
@@ -328,6 +331,7 @@ class SweepDefinition:
     bounds: tuple[Bound, ...] = ()
     randomize: float = 0.0
     samples: int = 1
+    scenario: Any = None
     fixed: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
@@ -365,6 +369,12 @@ class SweepDefinition:
         if not 0.0 <= pct < 100.0:
             raise ParameterError(f"randomize must be a percentage in [0, 100), got {pct!r}")
         object.__setattr__(self, "randomize", pct)
+        from .scenarios import Scenario
+
+        scen = Scenario.from_name(self.scenario)
+        if pct and scen.randomize is not None:
+            raise ConfigError("the scenario randomizes the plant already; drop --randomize or pick another scenario")
+        object.__setattr__(self, "scenario", scen)
         self._check_names()
         if self.grid and self.random:
             raise ConfigError("give either --grid or --random (with --bounds), not both")
@@ -372,7 +382,8 @@ class SweepDefinition:
             raise ConfigError("--random N needs --bounds NAME=LO:HI for each parameter it draws")
         if self.bounds and not self.random:
             raise ConfigError("--bounds gives the box of a random sweep; add --random N (the number of points)")
-        if self.samples > 1 and not self.randomize and not self.disturbance.is_random:
+        if self.samples > 1 and not self.randomize and not self.disturbance.is_random \
+                and self.scenario.randomize is None and not any(self.scenario.sensor_noise):
             raise ConfigError(
                 "--samples N repeats each point with seeds seed … seed + N - 1, which changes nothing "
                 "without --randomize or a random --disturbance (uniform)"
@@ -459,6 +470,7 @@ class SweepDefinition:
             "random": int(self.random),
             "bounds": [[b.name, b.low, b.high] for b in self.bounds],
             "randomize": self.randomize,
+            "scenario": self.scenario.to_dict(),
             "samples": int(self.samples),
             "fixed": [[n, v] for n, v in self.fixed],
             "columns": list(self.columns),
@@ -511,7 +523,7 @@ class SweepSource:
         self._varying = sorted(varying)
         self.shared: dict[str, Any] = {
             "controller": d.controller, "reference": d.reference, "disturbance": d.disturbance,
-            "config": d.config,
+            "config": d.config, "scenario": d.scenario,
         }
         if d.x0 is not None:
             self.shared["x0"] = np.array(d.x0)
@@ -1197,7 +1209,7 @@ def _count(text: str, option: str) -> int:
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``sweep`` options to ``parser`` (the simulation options are ``simulate``'s)."""
-    from ._cliargs import add_disturbance_arguments, add_reference_arguments
+    from ._cliargs import add_disturbance_arguments, add_reference_arguments, add_scenario_arguments
     from .families import controller_names
     from .kernel import INTEGRATORS
 
@@ -1235,6 +1247,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     add_reference_arguments(p, switch_follows_duration=True)
     add_disturbance_arguments(p)
+    add_scenario_arguments(p, randomize=False,
+                           what=" They apply to every episode of the sweep (--randomize is the sweep's own).")
     p.add_argument("--seed", type=int, default=0,
                    help="base seed, 0 … 2**63-1: sample j has disturbance seed SEED + j")
     p.add_argument("--integrator", default="euler", choices=INTEGRATORS)
@@ -1271,7 +1285,7 @@ def definition_from_args(args: argparse.Namespace) -> SweepDefinition:
         raise ParameterError(f"--seed must lie in [0, 2**63 - 1], got {args.seed}")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ConfigError(f"--chunk-size must be a whole number >= 1, got {args.chunk_size}")
-    from ._cliargs import disturbance_from_args, reference_from_args
+    from ._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
 
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
@@ -1281,6 +1295,7 @@ def definition_from_args(args: argparse.Namespace) -> SweepDefinition:
         config=cfg,
         x0=None if args.x0 is None else tuple(args.x0), seed=args.seed, grid=tuple(grid),
         random=args.random, bounds=tuple(bounds), randomize=args.randomize, samples=args.samples,
+        scenario=scenario_from_args(args, cfg),
         fixed=tuple(fixed),
     )
 

@@ -38,6 +38,7 @@ from .baselines import (
     linearize_baseline,
     loop_margins,
     margins_of,
+)
 from .certificate import (
     CERTIFY_DISCRETIZATIONS,
     BatchCertificate,
