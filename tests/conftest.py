@@ -38,3 +38,10 @@ def quick_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("reproduce") / "out"
     assert main(["reproduce", "--quick", "--output", str(out), "--no-progress"]) == 0
     return out
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Send every test reading the shared ``reproduce --quick`` run to one xdist worker (it runs once)."""
+    for item in items:
+        if "quick_run" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("reproduce"))

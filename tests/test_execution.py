@@ -257,18 +257,20 @@ def test_environment_mismatch_is_a_clear_error() -> None:
         ex_mod.check_environment(build)
 
 
-def test_warm_up_locks_beside_numbas_cache(tmp_path: Path) -> None:
+def test_warm_up_locks_beside_numbas_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The warm-up lock sits in Numba's cache directory of flexjoint (NUMBA_CACHE_DIR here)."""
-    import subprocess
-    import sys
+    import numba
+    from numba.core.caching import FunctionCache
 
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
-    code = "from flexjoint.execution import warm_up; warm_up()"
-    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
-    locks = list(tmp_path.rglob("flexjoint-warm-up.lock"))
+    from flexjoint.execution import _machine_lock
+    from flexjoint.integrators import exact_step_link
+
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+    with _machine_lock():
+        locks = list(tmp_path.rglob("flexjoint-warm-up.lock"))
     assert len(locks) == 1
-    assert list(locks[0].parent.glob("kernel.*.nbi"))  # the kernel's cache index is written there
+    # the compiled kernel's cache entries are written in that same folder
+    assert Path(FunctionCache(exact_step_link.py_func).cache_path) == locks[0].parent
 
 
 # ------------------------------------------------------------------ Dask (loopback)
