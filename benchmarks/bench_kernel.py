@@ -9,10 +9,12 @@ steps, uniform ±10 rad/s² disturbance redrawn every Euler step, a new seed per
 2. ``simulate_batch(B=1)`` — the public front end, ``simulate_batch(spec, seeds=s,
    disturbance="uniform", parallel=False)``: validation, packing and result objects included.
 3. ``kernel, serial batch`` — one driver call over B episodes, per episode.
-4. ``real-machine effects on`` — the same serial batch with saturation, sensor noise,
-   quantization, an input delay and a model mismatch all on (gains detuned so that the
-   delayed loop stays stable, and the same gains timed with every effect off): the ratio is
-   compared with the 1.3× target.
+4. ``real-machine effects on`` — the paper's fuzzy-fuzzy episode with saturation, sensor
+   noise, quantization, an input delay and a model mismatch all on, against the same episode
+   with every effect off, serial, CPU time, interleaved: the ratio is compared with the 1.3×
+   target. The loop is run at a 10 ms control period (1 ms Euler step) so that a one-period
+   delay is 10 ms: at the paper's 50 ms period any delay destabilizes every tuned loop, and a
+   diverging episode would be timed short.
 5. ``plain-Python loop`` — the plain per-step loop of the same episode from
    ``tests/test_kernel.py`` (``reference_episode``, the test suite's independent oracle,
    Python floats and ``math``), with the disturbances drawn by
@@ -61,11 +63,11 @@ TARGET_EPISODE_US = 85.0
 TARGET_SPEEDUP_NUMPY = 100.0
 TARGET_SPEEDUP_THREADS = 1.8
 TARGET_EFFECTS_RATIO = 1.3
-#: Gains that keep a fuzzy-fuzzy loop with a one-period delay stable (effects timing).
-DELAY_TOLERANT = {"kp1": 20.0, "kd1": 6.0, "kp2": 60.0, "kd2": 3.0}
-#: Every real-machine effect on (item 4).
+#: Every real-machine effect on (item 4): one control period of delay (10 ms at EFFECTS_CONFIG).
 ALL_EFFECTS = Scenario(torque_limit=250.0, sensor_noise=(1e-3, 1e-2, 1e-3, 1e-2), quantization=2 * math.pi / 4096,
-                       delay=3, model_scale={"m": 1.1, "I_l": 0.9, "k": 0.9})
+                       delay=1, model_scale={"m": 1.1, "I_l": 0.9, "k": 0.9})
+#: The time grid of item 4: 10 ms control period, 1 ms Euler step, 10 s.
+EFFECTS_CONFIG = SimConfig(dt=0.001, control_period=0.01)
 
 
 def load_oracle():
@@ -82,9 +84,10 @@ def load_oracle():
 class Packed:
     """A pre-packed batch of B episodes for the compiled driver (record off)."""
 
-    def __init__(self, B: int, first_seed: int = 0, spec=None, scenario: Scenario | None = None) -> None:
+    def __init__(self, B: int, first_seed: int = 0, spec=None, scenario: Scenario | None = None,
+                 config: SimConfig | None = None) -> None:
         spec = spec or paper_preset("fuzzy-fuzzy")
-        cfg = SimConfig()
+        cfg = config or SimConfig()
         sc = scenario or Scenario()
         nominal = PlantParams().to_array()[None, :]
         seeds = np.arange(first_seed, first_seed + B, dtype=np.int64)
@@ -139,9 +142,8 @@ def time_single_kernel(calls: int, repeats: int) -> float:
 
 
 def time_effects(B: int, repeats: int) -> tuple[float, float, float]:
-    """Serial per-episode CPU time with every effect off and on (same gains), and the diverged fraction."""
-    spec = paper_preset("fuzzy-fuzzy").with_flat(**DELAY_TOLERANT)
-    off, on = Packed(B, spec=spec), Packed(B, spec=spec, scenario=ALL_EFFECTS)
+    """Serial per-episode CPU time with every effect off and on, and the diverged fraction (item 4)."""
+    off, on = Packed(B, config=EFFECTS_CONFIG), Packed(B, scenario=ALL_EFFECTS, config=EFFECTS_CONFIG)
     off.run()
     on.run()
     t_off = t_on = math.inf
@@ -373,7 +375,7 @@ def main(argv: list[str] | None = None) -> int:
     front = time_front_end(fe_calls, repeats)
     serial_batch = Packed(B)
     serial = best_of(batch_repeats, serial_batch.run) / B
-    eff_off, eff_on, eff_div = time_effects(min(B, 2048), batch_repeats)
+    eff_off, eff_on, eff_div = time_effects(min(B, 512), batch_repeats)
     numpy_loop, numpy_err = time_numpy_loop(oracle, numpy_episodes)
     array_loop, array_err = time_numpy_array_loop(oracle, max(2, numpy_episodes // 4))
     (one_thread, usage_1), (n_thread, usage_n) = time_batches(B, (1, args.threads), batch_repeats)
@@ -383,8 +385,8 @@ def main(argv: list[str] | None = None) -> int:
         ("kernel, 1 episode/call (compiled driver, B=1)", single * us, "µs/episode"),
         ("simulate_batch(B=1, parallel=False)", front * us, "µs/episode"),
         (f"kernel, serial batch (B={B})", serial * us, "µs/episode"),
-        ("  same, detuned gains, every effect off (CPU time)", eff_off * us, "µs/episode"),
-        ("  same, detuned gains, every effect on (CPU time)", eff_on * us,
+        ("fuzzy-fuzzy at Tc = 10 ms, every effect off (CPU time)", eff_off * us, "µs/episode"),
+        ("fuzzy-fuzzy at Tc = 10 ms, every effect on (CPU time)", eff_on * us,
          f"µs/episode  ({100 * eff_div:.0f} % diverged)"),
         ("plain-Python per-step loop (tests/test_kernel.py)", numpy_loop * us, "µs/episode"),
         ("NumPy-array per-step loop (numpy_array_episode)", array_loop * us, "µs/episode"),

@@ -30,15 +30,69 @@ GAINS = {
 }
 
 
-def polar_pair(rng: np.random.Generator) -> tuple[float, float]:
-    """Marsaglia's polar method on ``rng.random()`` doubles (plain Python)."""
+# The ziggurat of flexjoint._rng, written again from Doornik (2005): the 128 block edges are
+# rebuilt here from R and V with math's exp/log/sqrt (the module writes them out as literals).
+ZIG_R, ZIG_V, ZIG_C = 3.442619855899, 9.91256303526217e-3, 128
+
+
+def _zig_edges() -> list[float]:
+    x = [0.0] * (ZIG_C + 1)
+    f = math.exp(-0.5 * ZIG_R * ZIG_R)
+    x[0], x[1] = ZIG_V / f, ZIG_R
+    for i in range(2, ZIG_C):
+        x[i] = math.sqrt(-2.0 * math.log(ZIG_V / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    return x
+
+
+ZIG_EDGES = _zig_edges()
+
+
+def zig_normal(bitgen: np.random.PCG64) -> float:
+    """One ziggurat normal from a NumPy PCG64 bit generator's raw outputs (plain Python)."""
+    x = ZIG_EDGES
+
+    def double() -> float:
+        return float(int(bitgen.random_raw()) >> 11) * 2.0**-53
+
     while True:
-        v1 = 2.0 * float(rng.random()) - 1.0
-        v2 = 2.0 * float(rng.random()) - 1.0
-        s = v1 * v1 + v2 * v2
-        if 0.0 < s < 1.0:
-            f = math.sqrt(-2.0 * math.log(s) / s)
-            return v1 * f, v2 * f
+        w = int(bitgen.random_raw())
+        i = w & 0x7F
+        u = 2.0 * (float(w >> 11) * 2.0**-53) - 1.0
+        if abs(u) < x[i + 1] / x[i]:
+            return u * x[i]
+        if i == 0:
+            while True:
+                a, b = double(), double()
+                t = math.log(1.0 - a) / ZIG_R
+                if -2.0 * math.log(1.0 - b) >= t * t:
+                    return (t - ZIG_R) if u < 0 else (ZIG_R - t)
+        v = u * x[i]
+        f0 = math.exp(-0.5 * (x[i] * x[i] - v * v))
+        f1 = math.exp(-0.5 * (x[i + 1] * x[i + 1] - v * v))
+        if f1 + double() * (f0 - f1) < 1.0:
+            return v
+
+
+def test_ziggurat_edges_and_stream_match_the_written_out_algorithm():
+    from flexjoint._rng import ZIG_X, normals_key
+
+    np.testing.assert_allclose(ZIG_X, ZIG_EDGES, rtol=1e-15, atol=0)
+    for seed in (0, 3, 2**40 + 1):
+        bitgen = np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(1,)))
+        want = [zig_normal(bitgen) for _ in range(3000)]  # includes tail and wedge draws
+        np.testing.assert_allclose(normals_key(np.uint64(seed), np.uint64(1), 3000), want, rtol=1e-14, atol=1e-15)
+
+
+def test_ziggurat_draws_are_standard_normal():
+    from scipy import stats
+
+    from flexjoint._rng import normals_key
+
+    z = normals_key(np.uint64(11), np.uint64(1), 400_000)
+    assert stats.kstest(z, "norm").pvalue > 1e-3
+    assert abs(z.mean()) < 0.01 and abs(z.std() - 1.0) < 0.01
+    assert np.mean(np.abs(z) > ZIG_R) == pytest.approx(2 * stats.norm.sf(ZIG_R), rel=0.15)  # the tail is sampled
 
 
 def effects_episode(
@@ -50,7 +104,7 @@ def effects_episode(
     """The sampled-data loop with every real-machine effect, plain Python."""
     tc = spc * dt
     d = numpy_uniform(seed, n_control * spc) if disturbance else np.zeros((n_control * spc, 2))
-    noise_rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(1,))))
+    noise_bits = np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(1,)))
     x = [0.0, 0.0, 0.0, 0.0]
     cost = 0.0
     commands: list[float] = []
@@ -62,7 +116,7 @@ def effects_episode(
         cost += abs(x1d - x[0])
         xm = list(x)
         if any(noise):
-            z = [*polar_pair(noise_rng), *polar_pair(noise_rng)]
+            z = [zig_normal(noise_bits) for _ in range(4)]
             xm = [xm[k] + noise[k] * z[k] for k in range(4)]
         if quant > 0:
             for k in (0, 2):
@@ -185,7 +239,8 @@ def test_threads_give_the_serial_numbers():
 # ------------------------------------------------------------------------ randomization
 
 def numpy_randomized(rand: Randomization, nominal: np.ndarray, seed: int) -> np.ndarray:
-    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(2,))))
+    bits = np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(2,)))
+    rng = np.random.Generator(bits)
     out = nominal.copy()
     for i, name in enumerate(PLANT_FIELDS):
         entry = rand.spec.get(name)
@@ -198,7 +253,7 @@ def numpy_randomized(rand: Randomization, nominal: np.ndarray, seed: int) -> np.
             out[i] = rng.uniform(entry[1], entry[2])
         else:
             while True:
-                z = polar_pair(rng)[0]
+                z = zig_normal(bits)
                 v = entry[1] + entry[2] * z
                 if v > 0:
                     break

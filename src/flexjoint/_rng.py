@@ -24,8 +24,8 @@ from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 __all__ = [
-    "NOISE_KEY", "RANDOMIZE_KEY", "normal_pair", "pcg64_doubles", "pcg64_doubles_key", "pcg64_draw",
-    "pcg64_seed", "pcg64_seed_key",
+    "NOISE_KEY", "RANDOMIZE_KEY", "ZIG_R", "ZIG_RATIO", "ZIG_X", "normal", "normals_key", "pcg64_doubles",
+    "pcg64_doubles_key", "pcg64_draw", "pcg64_next", "pcg64_seed", "pcg64_seed_key",
 ]
 
 #: Spawn key of an episode's sensor-noise stream: ``SeedSequence(seed, spawn_key=(1,))``.
@@ -37,6 +37,7 @@ _M32 = np.uint64(0xFFFFFFFF)
 _S32 = np.uint64(32)
 _S16 = np.uint64(16)
 _S11 = np.uint64(11)
+_M7 = np.uint64(0x7F)
 _S58 = np.uint64(58)
 _C63 = np.uint64(63)
 _C64 = np.uint64(64)
@@ -188,26 +189,207 @@ def pcg64_draw(
     return sh, sl, float(out >> _S11) * _INV53
 
 
-@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
-def normal_pair(
-    sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
-) -> tuple[np.uint64, np.uint64, float, float]:  # pragma: no cover - compiled
-    """Two independent standard normal draws by Marsaglia's polar method.
+#: Ziggurat of the standard normal density (Doornik's 128-block form of Marsaglia and
+#: Tsang's method): block edges ``x_0 = V / f(R)``, ``x_1 = R``,
+#: ``x_{i+1} = sqrt(-2 ln(V / x_i + f(x_i)))``, ``x_128 = 0`` with ``f(x) = exp(-x²/2)``,
+#: ``R = 3.442619855899`` and block area ``V = 9.91256303526217e-3`` (Doornik, "An improved
+#: ziggurat method to generate normal random samples", 2005). Written out so every machine
+#: uses the same bits.
+ZIG_R = 3.442619855899
+_ZIG_X_TUPLE: tuple[float, ...] = (
+    3.7130862467425505,
+    3.442619855899,
+    3.2230849845811416,
+    3.0832288582168683,
+    2.9786962526477803,
+    2.894344007021529,
+    2.8231253505489105,
+    2.761169372387177,
+    2.7061135731218195,
+    2.6564064112613597,
+    2.6109722484318474,
+    2.569033625924938,
+    2.5300096723888275,
+    2.493454522095372,
+    2.4590181774118305,
+    2.42642064553375,
+    2.3954342780110625,
+    2.3658713701176386,
+    2.3375752413392368,
+    2.310413683698763,
+    2.2842740596774718,
+    2.2590595738691985,
+    2.2346863955909795,
+    2.2110814088787034,
+    2.188180432076049,
+    2.165926793748922,
+    2.1442701823603953,
+    2.1231657086739766,
+    2.1025731351892385,
+    2.082456237992017,
+    2.0627822745083084,
+    2.0435215366550676,
+    2.0246469733773855,
+    2.006133869963472,
+    1.98795957412762,
+    1.9701032608543265,
+    1.9525457295535567,
+    1.9352692282966228,
+    1.9182573008645099,
+    1.901494653105151,
+    1.884967035707759,
+    1.8686611409944887,
+    1.8525645117280911,
+    1.836665460258446,
+    1.8209529965961255,
+    1.8054167642192285,
+    1.7900469825998586,
+    1.7748343955860695,
+    1.7597702248995934,
+    1.7448461281138004,
+    1.7300541605637305,
+    1.7153867407136676,
+    1.7008366185699169,
+    1.6863968467791681,
+    1.672060754097601,
+    1.6578219209540241,
+    1.6436741568628686,
+    1.6296114794706347,
+    1.615628095043161,
+    1.6017183802213781,
+    1.5878768648905761,
+    1.5740982160230008,
+    1.560377222366169,
+    1.5467087798599104,
+    1.5330878776740433,
+    1.5195095847659401,
+    1.5059690368632033,
+    1.492461423781354,
+    1.4789819769899242,
+    1.4655259573427108,
+    1.4520886428892246,
+    1.4386653166845635,
+    1.42525125451406,
+    1.4118417124470577,
+    1.3984319141310053,
+    1.3850170377326518,
+    1.3715922024273426,
+    1.3581524543301435,
+    1.344692751753547,
+    1.3312079496656273,
+    1.317692783209414,
+    1.3041418501286168,
+    1.2905495919261964,
+    1.2769102735601556,
+    1.263217961454621,
+    1.2494664995730682,
+    1.2356494832633627,
+    1.2217602305399964,
+    1.2077917504159497,
+    1.1937367078331287,
+    1.1795873846639882,
+    1.1653356361647524,
+    1.1509728421488674,
+    1.1364898520131608,
+    1.1218769225825422,
+    1.107123647534036,
+    1.0922188769072774,
+    1.0771506248928957,
+    1.0619059636948243,
+    1.0464709007640454,
+    1.0308302360681956,
+    1.0149673952513305,
+    0.9988642334929836,
+    0.982500803515429,
+    0.9658550794011499,
+    0.9489026255113064,
+    0.9316161966151508,
+    0.9139652510230323,
+    0.8959153525809377,
+    0.8774274291129234,
+    0.8584568431938132,
+    0.8389522142975774,
+    0.8188539067003573,
+    0.7980920606440569,
+    0.7765839878947599,
+    0.7542306644540556,
+    0.7309119106424888,
+    0.7064796113354365,
+    0.6807479186691546,
+    0.6534786387399752,
+    0.6243585973360507,
+    0.5929629424714483,
+    0.5586921784081852,
+    0.5206560387620606,
+    0.4774378372966898,
+    0.4265479863554235,
+    0.36287143109703196,
+    0.27232086481396467,
+    0.0,
+)
+ZIG_X = np.array(_ZIG_X_TUPLE)
+#: ``x_{i+1} / x_i``: a draw ``u x_i`` with ``|u|`` below it lies inside the density.
+ZIG_RATIO = ZIG_X[1:] / ZIG_X[:-1]
+ZIG_X.setflags(write=False)
+ZIG_RATIO.setflags(write=False)
 
-    Repeatedly takes the next two ``random()`` doubles ``r1, r2``, sets ``v1 = 2 r1 - 1``,
-    ``v2 = 2 r2 - 1`` and ``s = v1² + v2²`` until ``0 < s < 1``; then
-    ``f = sqrt(-2 log(s) / s)`` and the draws are ``(v1 f, v2 f)``. No trigonometric
-    function is needed (about 1.27 pairs of doubles per pair of normals).
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def pcg64_next(
+    sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
+) -> tuple[np.uint64, np.uint64, np.uint64]:  # pragma: no cover - compiled
+    """Step the state and return ``(state_hi, state_lo, next 64-bit output)`` (``PCG64.random_raw()``)."""
+    sh, sl = _advance(sh, sl, ih, il)
+    v = sh ^ sl
+    rot = sh >> _S58
+    return sh, sl, (v >> rot) | (v << ((_C64 - rot) & _C63))
+
+
+@numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def normal(
+    sh: np.uint64, sl: np.uint64, ih: np.uint64, il: np.uint64
+) -> tuple[np.uint64, np.uint64, float]:  # pragma: no cover - compiled
+    """One standard normal draw by the ziggurat method (about one 64-bit output per draw).
+
+    Each try takes the next output ``w``: block ``i = w & 127`` and ``u = 2 U - 1`` with
+    ``U = (w >> 11) 2⁻⁵³`` (disjoint bits). ``|u| < x_{i+1}/x_i``: return ``u x_i``. Block 0
+    (the base, with the tail): draw ``a, b`` (the next two ``random()`` doubles) until
+    ``-2 ln(1 - b) >= (ln(1 - a) / R)²`` and return ``±(R - ln(1 - a) / R)`` with the sign of
+    ``u``. Otherwise ``x = u x_i`` is kept when ``f1 + c (f0 - f1) < 1``, with ``c`` the next
+    double and ``f0, f1 = exp(-(x_i² - x²)/2), exp(-(x_{i+1}² - x²)/2)``.
     """
     while True:
-        sh, sl, r1 = pcg64_draw(sh, sl, ih, il)
-        sh, sl, r2 = pcg64_draw(sh, sl, ih, il)
-        v1 = 2.0 * r1 - 1.0
-        v2 = 2.0 * r2 - 1.0
-        s = v1 * v1 + v2 * v2
-        if 0.0 < s < 1.0:
-            f = math.sqrt(-2.0 * math.log(s) / s)
-            return sh, sl, v1 * f, v2 * f
+        sh, sl, w = pcg64_next(sh, sl, ih, il)
+        i = int(w & _M7)
+        u = 2.0 * (float(w >> _S11) * _INV53) - 1.0
+        xi = ZIG_X[i]
+        if abs(u) < ZIG_RATIO[i]:
+            return sh, sl, u * xi
+        if i == 0:
+            while True:
+                sh, sl, a = pcg64_draw(sh, sl, ih, il)
+                sh, sl, b = pcg64_draw(sh, sl, ih, il)
+                t = math.log(1.0 - a) / ZIG_R
+                if -2.0 * math.log(1.0 - b) >= t * t:
+                    break
+            return sh, sl, (t - ZIG_R) if u < 0.0 else (ZIG_R - t)
+        x = u * xi
+        xj = ZIG_X[i + 1]
+        f0 = math.exp(-0.5 * (xi * xi - x * x))
+        f1 = math.exp(-0.5 * (xj * xj - x * x))
+        sh, sl, c = pcg64_draw(sh, sl, ih, il)
+        if f1 + c * (f0 - f1) < 1.0:
+            return sh, sl, x
+
+
+@numba.njit(cache=True)
+def normals_key(seed: np.uint64, key: np.uint64, n: int) -> NDArray[np.float64]:  # pragma: no cover
+    """The first ``n`` draws of :func:`normal` on ``SeedSequence(seed, spawn_key=(key,))`` (tests)."""
+    sh, sl, ih, il = pcg64_seed_key(seed, key, True)
+    out = np.empty(n)
+    for i in range(n):
+        sh, sl, out[i] = normal(sh, sl, ih, il)
+    return out
 
 
 @numba.njit(cache=True)

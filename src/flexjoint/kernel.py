@@ -31,9 +31,9 @@ batch axis of length ``B``, or of length 1 for a row shared by every episode.
 
 **Random streams** of an episode with seed ``s`` (all bit-exact NumPy streams,
 :mod:`flexjoint._rng`): the disturbance draws from ``numpy.random.default_rng(s)``; the
-sensor noise from ``Generator(PCG64(SeedSequence(s, spawn_key=(1,))))`` (normal pairs by
-Marsaglia's polar method on its ``random()`` doubles, drawn for every state component at every control instant
-when any noise level is non-zero); plant randomization (done before the kernel, by
+sensor noise from ``Generator(PCG64(SeedSequence(s, spawn_key=(1,))))`` (one ziggurat normal,
+:func:`flexjoint._rng.normal`, per state component in order at every control instant when any
+noise level is non-zero); plant randomization (done before the kernel, by
 :mod:`flexjoint.scenarios`) from ``spawn_key=(2,)``. Turning one on never shifts another.
 """
 
@@ -49,7 +49,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from ._rng import NOISE_KEY, normal_pair, pcg64_draw, pcg64_seed, pcg64_seed_key
+from ._rng import NOISE_KEY, normal, pcg64_draw, pcg64_seed, pcg64_seed_key
 from .families import ControllerFamily, PlantFamily
 from .integrators import (
     EXACT,
@@ -385,7 +385,8 @@ def _episode_py(i: int, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutp
     noisy = False
     for k in range(nx):
         noisy |= eff[_N_EFFECT_FIXED + k] != 0.0
-    delay_buf = np.zeros((max(delay, 1), nu))
+    delay_buf = np.zeros(max(delay, 1) * nu)  # ring buffer of the last ``delay`` commands
+    slot = 0
     u_prev = np.zeros(nu)
     speed = np.zeros(nu)
 
@@ -422,11 +423,9 @@ def _episode_py(i: int, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutp
         for k in range(nx):
             xm[k] = x[k]
         if noisy:
-            for k in range(0, nx, 2):
-                nh, nl, z0, z1 = normal_pair(nh, nl, nih, nil)
-                xm[k] += eff[_N_EFFECT_FIXED + k] * z0
-                if k + 1 < nx:
-                    xm[k + 1] += eff[_N_EFFECT_FIXED + k + 1] * z1
+            for k in range(nx):
+                nh, nl, z = normal(nh, nl, nih, nil)
+                xm[k] += eff[_N_EFFECT_FIXED + k] * z
         if quantize:
             for q in range(nj):
                 xm[q] = quant * math.floor(xm[q] / quant + 0.5)
@@ -437,8 +436,10 @@ def _episode_py(i: int, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutp
         for q in range(nu):
             v = u_cmd[q]
             if delay > 0:
-                slot = n % delay
-                v, delay_buf[slot, q] = delay_buf[slot, q], v
+                kb = slot * nu + q
+                held = delay_buf[kb]
+                delay_buf[kb] = v
+                v = held
             if saturate:
                 v = min(max(v, -u_max), u_max)
             if slew_on:
@@ -447,6 +448,8 @@ def _episode_py(i: int, inp: EpisodeInputs, cfg: BatchSettings, out: EpisodeOutp
             u[q] = v
             peak = max(peak, abs(v))
             effort += v * v * tc
+        if delay > 0:
+            slot = slot + 1 if slot + 1 < delay else 0
         if record:
             for q in range(nj):
                 rec_c[n, q] = r[q, 0]

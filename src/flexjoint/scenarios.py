@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._rng import RANDOMIZE_KEY, normal_pair, pcg64_draw, pcg64_seed_key
+from ._rng import RANDOMIZE_KEY, normal, pcg64_draw, pcg64_seed_key
 from ._validate import as_real, check_keys, read_toml_file
 from .arm.params import ArmParams
 from .disturbances import Disturbance
@@ -81,8 +81,7 @@ class Randomization:
     parameter by parameter in ``PLANT_FIELDS`` order (``g, m, l, I_l, I_m, k, mu``),
     skipping fixed ones: a uniform value is ``lo + (hi − lo) r`` with ``r`` the next
     ``random()`` double (as ``Generator.uniform``); a normal value is ``mean + std z`` with
-    ``z`` the first of a pair of normals by Marsaglia's polar method
-    (:func:`flexjoint._rng.normal_pair`).
+    ``z`` the next ziggurat normal of the stream (:func:`flexjoint._rng.normal`).
     """
 
     spec: Mapping[str, tuple[Any, ...]] = field(default_factory=dict)
@@ -233,7 +232,7 @@ def draw_plants(
             elif kind == _NORMAL:
                 ok = False
                 for _ in range(_MAX_REDRAWS):
-                    sh, sl, z, _z1 = normal_pair(sh, sl, ih, il)
+                    sh, sl, z = normal(sh, sl, ih, il)
                     v = lo + hi * z
                     # g (index 0) and mu (6) may be zero; every other parameter must be > 0.
                     if v > 0.0 or (v == 0.0 and (i == 0 or i == Q - 1)):
