@@ -99,14 +99,14 @@ def test_documented_command_lines_use_real_options() -> None:
                 continue
             cmd = None
             for line in body.splitlines():
-                m = re.search(r"\bflexjoint (simulate|analyze|tune|reproduce)\b", line)
+                m = re.search(r"\bflexjoint (simulate|analyze|tune|reproduce|app)\b", line)
                 if m:
                     cmd = m.group(1)
                 elif not line.startswith((" ", "\t")):
                     cmd = None  # a synopsis continues on indented lines only
                 if cmd is not None:
                     lines.append((cmd, line))
-        for m in re.finditer(r"`flexjoint (simulate|analyze|tune|reproduce)\b([^`]*)`", text):
+        for m in re.finditer(r"`flexjoint (simulate|analyze|tune|reproduce|app)\b([^`]*)`", text):
             lines.append((m.group(1), m.group(2)))
         for cmd, line in lines:
             for opt in re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", line):

@@ -1,6 +1,6 @@
 """Command-line interface (docs/method.md §8).
 
-``flexjoint simulate | analyze | tune | reproduce | sweep``. ``--json`` prints one strict JSON
+``flexjoint simulate | analyze | tune | reproduce | sweep | app``. ``--json`` prints one strict JSON
 object on standard output and nothing else there. Every deliberate error
 (:class:`flexjoint.errors.FlexjointError`) and every usage error prints one line
 ``flexjoint: error: …`` on standard error and exits with status 2.
@@ -32,6 +32,8 @@ DOCS = {
     "analyze": "The analyses and their derivation: docs/method.md §6 and docs/stability.md; JSON keys: "
                "docs/method.md §8.",
     "tune": "The paper's tuning protocol: docs/method.md §5; tuners, studies, seeds: docs/tuning.md.",
+    "app": "The bench, its controls and what each view shows: docs/app.md; simulation conventions: "
+           "docs/method.md §2.",
     "reproduce": "What the run computes and writes (figures, tables, the paper's printed numbers side by "
                  "side, sensitivity to conventions, the integrator artefact): docs/method.md §7.",
 }
@@ -261,6 +263,19 @@ def _add_sweep(sub: Any) -> None:
     p.set_defaults(func=run_sweep_command)
 
 
+def _add_app(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
+    from .app.server import add_app_arguments, run_app
+
+    p = sub.add_parser("app", help="interactive design bench in the browser (pip install 'flexjoint[app]')",
+                       description="Serve the interactive design bench: gains on sliders, the response, cost and "
+                                   "stability verdict redrawn on every change, a background tuner and gains "
+                                   "export. Stops on Ctrl-C or SIGTERM.",
+                       formatter_class=DefaultsHelpFormatter, epilog=DOCS["app"])
+    add_app_arguments(p)
+    p.set_defaults(func=run_app)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``flexjoint`` argument parser."""
     from . import __version__
@@ -275,6 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tune(sub)
     _add_reproduce(sub)
     _add_sweep(sub)
+    _add_app(sub)
     return parser
 
 
