@@ -235,7 +235,11 @@ def test_the_page_loads_with_its_title_controls_and_the_published_cost(
         browser: Any, url: str, capsys: pytest.CaptureFixture[str]) -> None:
     page = Page(browser, url)
     assert "flexjoint" in browser.title
-    assert len(browser.find_elements(page.by.CSS_SELECTOR, "[role=slider]")) == 12
+    from flexjoint.app.bench import controller_controls
+
+    sliders = [p for p in controller_controls("fuzzy-fuzzy").parameters if p.has_slider]
+    assert len(sliders) == 12  # kp1 … kd2 and the eight FLR bounds
+    assert len(browser.find_elements(page.by.CSS_SELECTOR, "[role=slider]")) == len(sliders)
     assert float(page.cost()) == simulate_json(capsys)["cost"]
     assert page.css("#stability-badge").get_attribute("data-status") == "stable"
     options = [o.get_attribute("value") for o in browser.find_elements(page.by.CSS_SELECTOR, "#ref_kind input")]

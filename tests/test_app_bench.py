@@ -39,8 +39,9 @@ from flexjoint import (
 from flexjoint.app import bench
 from flexjoint.app.tune import TuneJob, TuneRequest
 from flexjoint.cli import main
+from flexjoint.controllers import CONTROLLERS
 from flexjoint.errors import ConfigError, ParameterError
-from flexjoint.families import controller_names
+from flexjoint.families import controller_family, controller_names
 from flexjoint.scenarios import scenario_table
 from flexjoint.tuning import controller_parameters, default_space, load_study, run_study
 
@@ -62,7 +63,7 @@ def cli_cost(capsys: pytest.CaptureFixture[str], tmp_path: Path, controller: str
 # --------------------------------------------------------------------------- controls
 
 
-@pytest.mark.parametrize("controller", [n for n in controller_names() if not n.startswith(("user", "test"))])
+@pytest.mark.parametrize("controller", CONTROLLERS)
 def test_controls_come_from_the_family_parameters_tuning_box_and_published_gains(controller: str) -> None:
     c = bench.controller_controls(controller)
     assert c.names == controller_parameters(controller)
@@ -75,6 +76,18 @@ def test_controls_come_from_the_family_parameters_tuning_box_and_published_gains
         assert p.step is not None and p.step <= (p.upper - p.lower) / bench.SLIDER_POSITIONS < 10 * p.step
         assert math.log10(p.step) == round(math.log10(p.step))
     assert c.tunable and c.defaults_label == "published gains"
+
+
+@pytest.mark.parametrize("controller", [n for n in controller_names() if not n.startswith(("user", "test"))])
+def test_every_registered_controller_gets_controls_that_simulate(controller: str) -> None:
+    c = bench.controller_controls(controller)
+    assert c.names and set(c.names) <= set(controller_family(controller).param_names)
+    for p in c.parameters:
+        assert p.parse(p.default) == p.default
+        assert not p.has_slider or p.lower <= p.default <= p.upper  # type: ignore[operator]
+    run = bench.run_bench(bench.BenchSettings(controller, c.defaults(), config=SimConfig(duration=1.0)),
+                          stability=False)
+    assert run.trajectory.t_control.size >= 1
 
 
 def test_a_family_without_tuning_box_or_defaults_gets_text_boxes_at_zero() -> None:
