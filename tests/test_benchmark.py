@@ -148,7 +148,8 @@ def test_a_killed_run_resumes_to_the_uninterrupted_numbers(tmp_path: Path, capsy
                                               repeats=2, workers=2, progress=False))
     assert json.loads(strict_json(parallel))["results"] == fresh["results"]  # NaN as null, as in results.json
     tail, rtail = ".seed0.budget3.sqlite", ".seed0.budget3.repeats2.sqlite"
-    stage1 = ["pd-pd.safe-bo" + tail, "single-pd.paper" + tail, "robust__pd-pd.safe-bo" + rtail]
+    stage1 = ["pd-pd.safe-bo" + tail, "single-pd.paper" + tail, "robust__pd-pd.safe-bo" + rtail,
+              *(f"{name}.safe-bo" + tail for name in ("lqr", "feedback-linearization", "composite"))]
     stage2 = ["fuzzy-fuzzy.safe-bo" + tail, "fuzzy-pd.safe-bo" + tail, "pd-fuzzy.safe-bo" + tail,
               "robust__fuzzy-fuzzy.safe-bo" + rtail]
     assert {p.name for p in (fresh_dir / "studies").glob("*.sqlite")} == {*stage1, *stage2}

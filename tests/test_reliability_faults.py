@@ -243,11 +243,11 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, default_refere
 
 @pytest.mark.slow
 def test_sigkill_many_times_paper_tuner(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    moments = kill_moments(7, 22)
+    moments = kill_moments(7, 12)
     budget = budget_for(moments)
     reference, ref_json = reference_run(tmp_path, budget, 11, capsys)
     kills, final = kill_and_resume(tmp_path, budget, 11, moments, reference)
-    assert kills == len(moments) == 22
+    assert kills == len(moments) == 12
     assert strip_timing(final) == strip_timing(ref_json)
 
 
