@@ -101,7 +101,7 @@ def main() -> None:
             print(f"   spectral_radius_batch {name:<12} {method:<6} " + "   ".join(cells))
         g = box_gains(name, big, seed=1)
         t = best_of(lambda g=g, name=name: is_stable_batch(name, g), 3)
-        print(f"   is_stable_batch       {name:<12} euler  B={big}: {1e6 * t / big:9.1f}")
+        print(f"   is_stable_batch       {name:<12} both   B={big}: {1e6 * t / big:9.1f}  (Euler and exact-ZOH maps)")
         # the per-spec route, and agreement with it
         few = box_gains(name, 200, seed=2)
         specs = [ControllerSpec.from_flat(name, dict(zip(GAIN_FIELDS, row, strict=True))) for row in few]

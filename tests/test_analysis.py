@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,6 +42,7 @@ from flexjoint.controllers import (
     CONTROLLERS,
     GAIN_FIELDS,
     ControllerSpec,
+    control,
     control_law,
     fuzzy_domain_array,
     paper_preset,
@@ -48,7 +50,7 @@ from flexjoint.controllers import (
 from flexjoint.errors import ConfigError, ParameterError
 from flexjoint.plant import PlantParams, plant_rhs
 from flexjoint.references import Reference
-from flexjoint.simulate import SimConfig, simulate_batch
+from flexjoint.simulate import SimConfig, simulate, simulate_batch
 
 P = PlantParams()
 PA = P.to_array()
@@ -551,7 +553,8 @@ def test_analyze_report_and_json(name: str) -> None:
 EXTRA_JSON_KEYS = (
     "controller", "set_point", "L", "theorem1_conditions_fuzzy_worst", "violated_assumption",
     "true_e3_row", "true_error_jacobian_eigs", "continuous_equivalent_zoh",
-    "continuous_equivalent_euler", "locally_stable", "notes",
+    "continuous_equivalent_euler", "simulator_map", "spectral_radius_simulator", "locally_stable",
+    "locally_stable_simulator", "locally_stable_zoh", "stability_verdict", "notes",
 )
 
 
@@ -600,3 +603,228 @@ def test_analyze_validation() -> None:
         analyze("pd-pd")  # type: ignore[arg-type]
     with pytest.raises(ConfigError):
         analyze_to_json({})  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- numbers the docs quote
+# Each test computes a figure docs/stability.md quotes and checks that the page quotes it as computed.
+
+STABILITY_MD = (Path(__file__).resolve().parents[1] / "docs" / "stability.md").read_text(encoding="utf-8")
+
+
+def _quoted(text: str) -> None:
+    assert text in STABILITY_MD, f"docs/stability.md does not quote {text!r}"
+
+
+def _m(value: float, fmt: str) -> str:
+    """A number as the docs print it (Unicode minus sign)."""
+    return format(value, fmt).replace("-", "−")
+
+
+def _box_sample(n: int = 100_000) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    return np.array([0.0, 0.0, 0.0, 0.0]) + rng.random((n, 4)) * np.array([150.0, 30.0, 150.0, 30.0])
+
+
+def test_doc_box_fractions() -> None:
+    x = _box_sample()
+    g = np.zeros((x.shape[0], len(GAIN_FIELDS)))
+    g[:, :4] = x
+    euler = spectral_radius_batch("pd-pd", g, method="euler") < 1
+    zoh = spectral_radius_batch("pd-pd", g, method="zoh") < 1
+    both = is_stable_batch("pd-pd", g)
+    np.testing.assert_array_equal(both, euler & zoh)
+    # continuous loop: eigenvalues of A + B K (A, B from the plant, K of the law, at x1* = 1)
+    fns = equilibrium_jacobian_functions()
+    a = fns.A(1.0, *PA).reshape(4, 4)
+    b = fns.B(1.0, *PA).reshape(4)
+    k = fns.K_cascade(1.0, x[:, 0], x[:, 1], x[:, 2], x[:, 3], *PA)
+    cont = np.max(np.linalg.eigvals(a[None] + b[None, :, None] * k[:, None, :]).real, axis=-1) < 0
+    delta2 = P.mu + x[:, 3] - P.I_m * x[:, 1] > 0
+    assert not np.any(cont & ~delta2)  # Δ2 > 0 is necessary ...
+    gf = g.copy()
+    gf[:, 4:12] = paper_preset("fuzzy-fuzzy").to_array()[4:12]
+    ff_euler = spectral_radius_batch("fuzzy-fuzzy", gf, method="euler") < 1
+    ff_both = is_stable_batch("fuzzy-fuzzy", gf)
+
+    def pct(mask: np.ndarray) -> str:
+        return f"{100 * mask.mean():.1f} %"
+
+    _quoted(f"| true continuous loop stable | {pct(cont)} |")
+    _quoted(f"| ZOH sampled-data loop stable (Tc = 0.05 s) | {pct(zoh)} |")
+    _quoted(f"| simulated Euler loop stable | {pct(euler)} (fuzzy-fuzzy with the paper's bounds: {pct(ff_euler)}) |")
+    _quoted(f"| {pct(both)} (fuzzy-fuzzy: {pct(ff_both)}) |")
+    _quoted(f"| Euler stable, ZOH unstable | {pct(euler & ~zoh)} |")
+    _quoted(f"| ZOH stable, Euler unstable | {pct(zoh & ~euler)} |")
+    # ... and not sufficient
+    _quoted(f"{pct(delta2)} have `Δ2 > 0`,\n{pct(cont)} are stable, and {pct(delta2 & ~cont)} have `Δ2 > 0`")
+    assert (delta2 & ~cont).mean() > 0.01
+
+
+def test_doc_hurwitz_determinants() -> None:
+    import sympy as sp
+
+    il, im, k, kp, mu, kp1, kd1, kp2, kd2 = sp.symbols("I_l I_m k kprime mu kp1 kd1 kp2 kd2", positive=True)
+    a4, a3 = il * im, il * (mu + kd2)
+    a2 = il * (k + kp2) + im * kp
+    a1 = il * (k + kp2) * kd1 + (mu + kd2) * kp
+    a0 = il * (k + kp2) * kp1
+    d2 = sp.expand(a3 * a2 - a4 * a1)
+    assert sp.expand(d2 - il**2 * (k + kp2) * (mu + kd2 - im * kd1)) == 0
+    assert sp.diff(d2, kp) == 0  # the set point cancels from Δ2 ...
+    d3 = sp.expand(a1 * d2 - a3**2 * a0)
+    assert sp.simplify(sp.diff(d3, kp)) != 0  # ... but not from Δ3
+    # D_g is the characteristic polynomial of the true loop: compare with its eigenvalues
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        gains = dict(zip(("kp1", "kd1", "kp2", "kd2"), rng.uniform([10, 1, 10, 1], [150, 30, 150, 30]), strict=True))
+        x1s = float(rng.uniform(-1.5, 1.5))
+        lin = linearize(paper_preset("pd-pd").with_flat(**gains), set_point=x1s)
+        kpr = P.k - P.mgl * math.sin(x1s)
+        subs = {il: P.I_l, im: P.I_m, k: P.k, kp: kpr, mu: P.mu, kp1: gains["kp1"], kd1: gains["kd1"],
+                kp2: gains["kp2"], kd2: gains["kd2"]}
+        coeffs = np.array([float(c.subs(subs)) for c in (a4, a3, a2, a1, a0)])
+        np.testing.assert_allclose(coeffs / coeffs[0], np.real(np.poly(lin.eigs)), rtol=1e-9)
+        hurwitz = float(d2.subs(subs)) > 0 and float(d3.subs(subs)) > 0
+        assert hurwitz == (lin.max_real_eig < 0)
+    _quoted("`Δ2 = I_l² (k+kp2)(mu + kd2 − I_m kd1)`")
+
+
+def test_doc_reference_gains_of_the_linear_model() -> None:
+    # k_r = ∂u/∂x1d and k_v = ∂u/∂x1d' by central differences of the compiled law at g = 0
+    spec = paper_preset("pd-pd")
+    p0 = PlantParams(g=0.0)
+    x = np.array([0.3, -0.2, 0.1, 0.4])
+    h = 1e-6
+    k_r = (control(x, 1 + h, 0.0, spec, p0).u - control(x, 1 - h, 0.0, spec, p0).u) / (2 * h)
+    k_v = (control(x, 1.0, h, spec, p0).u - control(x, 1.0, -h, spec, p0).u) / (2 * h)
+    np.testing.assert_allclose(k_r, P.I_l * spec.kp1 * (1 + spec.kp2 / P.k), rtol=1e-8)
+    np.testing.assert_allclose(k_v, P.I_l * spec.kd1 * (1 + spec.kp2 / P.k), rtol=1e-8)
+    _quoted("`k_r = ∂u/∂x1d = I_l kp1 (1 + kp2/k)`")
+    _quoted("`k_v = ∂u/∂x1d' = I_l kd1 (1 + kp2/k)`")
+
+
+def test_doc_simulator_step_is_not_the_tf_step() -> None:
+    import control as ct
+
+    spec = paper_preset("pd-pd")
+    sys_ = ct.tf(transfer_function(spec).num_step, transfer_function(spec).den)
+
+    def gap(plant: PlantParams | None, integrator: str) -> tuple[float, float]:
+        tr = simulate(spec, plant=plant, config=SimConfig(integrator=integrator))
+        _, y = ct.step_response(sys_, T=tr.t)
+        err = np.abs(tr.states[:, 0] - y)
+        return float(err[::10].max()), float(err.max())
+
+    at_tn, grid = gap(None, "euler")
+    sampling_only, _ = gap(PlantParams(g=0.0), "exact")
+    _quoted(f"by up to {at_tn:.3f} rad at the control instants ({grid:.3f} rad\non the 5 ms grid)")
+    _quoted(f"difference is still {sampling_only:.3f} rad")
+
+
+def test_doc_sampling_does_not_fold_the_slow_pair() -> None:
+    lin = linearize(paper_preset("pd-pd"))
+    zoh = discretize(lin, "zoh")
+    images = np.exp(0.05 * np.array(lin.eigs))
+    slow = images[np.argmin(np.abs(np.array(lin.eigs).imag))]
+    assert abs(slow.imag) > 0.04  # the image of the slow pair stays complex ...
+    assert max(abs(z.imag) for z in lin.eigs) * 0.05 < math.pi  # ... nothing aliases
+    real_z = sorted(z.real for z in zoh.eigs if abs(z.imag) < 1e-12)
+    assert len(real_z) == 2  # ... yet M has two real eigenvalues: it is not exp(Tc (A + BK))
+    assert np.min(np.abs(np.subtract.outer(np.array(zoh.eigs), images))) > 0.05
+    slow_lam = next(z for z in lin.eigs if abs(z.imag) < 2 and z.imag > 0)
+    _quoted(f"`e^{{λ Tc}} = {slow.real:.4f} ± {abs(slow.imag):.4f}j`")
+    _quoted(f"`|Im λ| Tc = {abs(slow_lam.imag) * 0.05:.3f} rad`")
+    fast = images[np.argmax(np.abs(np.array(lin.eigs).imag))]
+    _quoted(f"`{fast.real:.4f} ± {abs(fast.imag):.4f}j`")
+
+
+def test_doc_rigid_mode_sign_of_sin() -> None:
+    spec = paper_preset("pd-pd")
+
+    def open_loop(x1s: float) -> np.ndarray:
+        return np.linalg.eigvals(np.array(linearize(spec, set_point=x1s).A))
+
+    for x1s in (0.3, 1.0, 2.5):  # sin x1* > 0: one real eigenvalue > 0
+        assert np.max(open_loop(x1s).real) > 0.1
+    for x1s in (-0.5, -math.pi / 2, -2.5):  # sin x1* < 0: all decay
+        assert np.max(open_loop(x1s).real) < 0
+    at0 = open_loop(0.0)
+    assert abs(np.max(at0.real)) < 1e-9  # marginal
+    rigid = min((z for z in open_loop(-0.5) if z.imag > 0), key=lambda z: abs(z))
+    hang = min((z for z in open_loop(-math.pi / 2) if z.imag > 0), key=lambda z: abs(z))
+    slow0 = min(at0.real[np.abs(at0.imag) < 1e-9])
+    _quoted(f"(eigenvalues `0` and `{_m(slow0, '.6f')}`)")
+    _quoted(f"(`{_m(rigid.real, '.6f')} ± {rigid.imag:.6f}j` and `{_m(hang.real, '.6f')} ± {hang.imag:.6f}j`)")
+
+
+def test_doc_worst_case_theorem1_values() -> None:
+    pj = paper_jacobian(paper_preset("pd-pd"), fuzzy_worst=True)
+    _, _, kp2, kd2 = pj.gains
+    _quoted(f"its worst case (`{(P.mu + kd2) / P.I_m:.3f}` and `{(P.k + kp2) / P.I_m:.2f}`)")
+
+
+def test_doc_which_map_is_larger_and_the_edge_example() -> None:
+    rho = {n: (analyze(paper_preset(n), corners=False).spectral_radius_euler,
+               analyze(paper_preset(n), corners=False).spectral_radius_zoh)
+           for n in ("pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy")}
+    assert all(e > z for n, (e, z) in rho.items() if n != "pd-fuzzy")
+    e, z = rho["pd-fuzzy"]
+    assert z > e
+    _quoted(f"({z:.6f} against {e:.6f})")
+    edge = paper_preset("pd-pd").with_flat(kp1=30.19, kd1=1.107, kp2=142.34, kd2=11.46)
+    rep = analyze(edge, corners=False)
+    assert rep.locally_stable_simulator and not rep.locally_stable_zoh and not rep.locally_stable
+    _quoted(f"has Euler ρ {rep.spectral_radius_euler:.3f} (it passes a 0.05 margin) and ZOH ρ "
+            f"{rep.spectral_radius_zoh:.3f}")
+    assert rep.spectral_radius_euler < 0.95
+    js = analyze_to_json(rep)
+    assert js["locally_stable"] is False and js["locally_stable_simulator"] is True
+    assert "NOT stable" in js["stability_verdict"] and "verdict: NOT stable" in rep.summary()
+
+
+def test_doc_single_pd_on_both_maps() -> None:
+    from scipy.optimize import minimize
+
+    def rho(v: np.ndarray, method: str) -> float:
+        g = np.zeros(len(GAIN_FIELDS))
+        g[12:14] = v
+        return float(spectral_radius_batch("single-pd", g, method=method)[0])
+
+    best = {}
+    for method, start in (("euler", (137.5, 3.3)), ("zoh", (134.75, 3.65))):
+        res = minimize(rho, start, args=(method,), method="Nelder-Mead",
+                       options={"xatol": 1e-6, "fatol": 1e-11, "maxiter": 2000})
+        best[method] = res
+    _quoted(f"the smallest spectral radius is {best['euler'].fun:.4f}, at\n`kp = {best['euler'].x[0]:.2f}, "
+            f"kd = {best['euler'].x[1]:.2f}`")
+    _quoted(f"with the smallest spectral radius {best['zoh'].fun:.4f} at\n`kp = {best['zoh'].x[0]:.2f}, "
+            f"kd = {best['zoh'].x[1]:.2f}`")
+    rng = np.random.default_rng(0)
+    g = np.zeros((20_000, len(GAIN_FIELDS)))
+    g[:, 12] = rng.random(20_000) * 150
+    g[:, 13] = rng.random(20_000) * 30
+    zoh = spectral_radius_batch("single-pd", g, method="zoh")
+    assert not np.any(spectral_radius_batch("single-pd", g[zoh < 1], method="euler") < 1)
+    _quoted(f"Under the exact zero-order hold, {100 * np.mean(zoh < 1):.1f} % of the box is locally stable (20 000")
+    # the best pair, simulated exactly: converges from a small perturbation, not from the step at rest
+    spec = ControllerSpec("single-pd", kp=float(best["zoh"].x[0]), kd=float(best["zoh"].x[1]))
+    x_eq = np.array(equilibrium(spec).x)
+    cfg = SimConfig(integrator="exact", duration=60.0)
+    near = simulate(spec, reference=HOLD, x0=x_eq + np.array([1e-3, 0, 0, 0]), config=cfg)
+    dev = np.abs(near.states - x_eq).max(axis=1)
+    assert not near.diverged and dev[-1] < 0.2 * dev[0] and dev.max() > 10 * dev[0]  # transient growth
+    step = simulate(spec, config=SimConfig(integrator="exact"))
+    assert np.abs(step.states[:, 0]).max() > 1000
+    _quoted(f"(ρ^200 = {best['zoh'].fun ** 200:.2f} over a 10 s episode)")
+
+
+def test_batched_expm_equals_scipy() -> None:
+    import scipy.linalg
+
+    from flexjoint.analysis.fast import _expm_batch
+
+    rng = np.random.default_rng(2)
+    m = rng.normal(size=(40, 5, 5)) * rng.uniform(0.01, 3.0, size=(40, 1, 1))
+    ref = np.array([scipy.linalg.expm(v) for v in m])
+    np.testing.assert_allclose(_expm_batch(m), ref, rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(_expm_batch(np.zeros((2, 3, 3))), np.broadcast_to(np.eye(3), (2, 3, 3)))

@@ -74,3 +74,30 @@ def test_rerun_resumes_and_gives_the_same_numbers(quick_run: Path) -> None:
     for tuner, study in after["studies"].items():
         for stage, d in study["stages"].items():
             assert d["episodes"] == before["studies"][tuner]["stages"][stage]["episodes"], (tuner, stage)
+
+
+def test_single_pd_on_the_exact_zoh_map(quick_run: Path) -> None:
+    from flexjoint import SimConfig
+    from flexjoint.analysis import discretize, linearize
+
+    res = json.loads((quick_run / "results.json").read_text())
+    ex = res["single_pd_exact"]
+    assert ex["tuned"] and ex["study"]["unstable_episodes"] == 0 and ex["options"] == {"margin": 0.0}
+    row = ex["row"]
+    spec = ControllerSpec("single-pd", kp=row["kp"], kd=row["kd"])
+    lin = linearize(spec)
+    assert discretize(lin, "zoh").spectral_radius == pytest.approx(row["spectral_radius_zoh"], abs=1e-12)
+    assert row["spectral_radius_zoh"] < 1 < row["spectral_radius_euler"]
+    exact = simulate(spec, config=SimConfig(integrator="exact"))
+    assert not exact.diverged and exact.cost == row["exact"]["cost"]
+    box = ex["box"]
+    assert box["euler"]["stable_fraction"] == 0 < box["zoh"]["stable_fraction"]
+    assert box["zoh"]["min_spectral_radius"] < 1 < box["euler"]["min_spectral_radius"]
+    report = (quick_run / "report.md").read_text()
+    assert "**The single PD on the machine.**" in report
+    assert "flexjoint on the exact ZOH map (exact integrator)" in report
+    assert f"{row['spectral_radius_zoh']:.4f}" in report
+    # stability verdicts use both maps
+    st = res["stability"]["published"]["pd-pd"]
+    assert st["locally_stable"] == (st["spectral_radius_zoh"] < 1 and st["spectral_radius_euler"] < 1)
+    assert "locally stable (both maps)" in report

@@ -379,9 +379,21 @@ def test_euler_converges_first_order_to_solve_ivp(ivp_truth):
     r1, r2 = errs[0] / errs[1], errs[1] / errs[2]
     assert 1.6 <= r1 <= 2.6, errs
     assert 1.6 <= r2 <= 2.6, errs
-    # At the paper's 5 ms the link angle is within 0.05 rad of the exact sampled-data loop
-    # (measured 0.027 rad); the motor velocity, 20 rad/s at its peak, is off by ~5 rad/s.
-    assert _kernel_error(truth, duration, 0.005, "euler", column=0) < 0.05
+    # At the paper's 5 ms the link angle is within 0.0267 rad of the exact sampled-data loop
+    # at the control instants (docs/conventions.md); the motor velocity, 20 rad/s at its peak,
+    # is off by ~5 rad/s.
+    assert round(_kernel_error(truth, duration, 0.005, "euler", column=0), 4) == 0.0267
+
+
+def test_euler_link_angle_error_on_the_integration_grid():
+    # The same comparison on the 5 ms grid (the exact integrator is the solve_ivp loop to 1e-8):
+    # 0.0280 rad, the figure docs/conventions.md quotes beside the control-instant one.
+    cfg = SimConfig(duration=3.0)
+    euler = simulate(paper_preset("pd-pd"), config=cfg)
+    exact = simulate(paper_preset("pd-pd"), config=SimConfig(duration=3.0, integrator="exact"))
+    err = np.abs(euler.states[:, 0] - exact.states[:, 0])
+    assert round(float(err.max()), 4) == 0.0280
+    assert round(float(err[::cfg.steps_per_control].max()), 4) == 0.0267
 
 
 def test_rk4_converges_fourth_order_to_solve_ivp(ivp_truth):

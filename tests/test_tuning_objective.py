@@ -47,3 +47,49 @@ def test_repeats_average_and_uniform_noise_depends_on_seed():
     assert obj.evaluate(p, [1]).cost == a.costs[0]
     many = obj.evaluate_many([p, p], [[1], [2]])
     assert [m.cost for m in many] == [a.costs[0], a.costs[1]]
+
+
+def _no_torque_cost() -> float:
+    """J of the unit step from rest with u ≡ 0: a plain forward-Euler loop of the plant equations."""
+    g, m, l, il, im, k, mu = 9.8, 1.2756, 0.4, 1.0, 0.3, 100.0, 0.1
+    x1 = x2 = x3 = x4 = 0.0
+    cost = 0.0
+    for _ in range(200):
+        cost += abs(1.0 - x1)
+        for _ in range(10):
+            d2 = -(m * g * l / il) * math.cos(x1) - (k / il) * (x1 - x3)
+            d4 = (k / im) * (x1 - x3) - (mu / im) * x4
+            x1, x2, x3, x4 = x1 + 0.005 * x2, x2 + 0.005 * d2, x3 + 0.005 * x4, x4 + 0.005 * d4
+    return cost
+
+
+def test_doc_costs_of_doing_nothing():
+    # docs/tuning.md and the objective's docstring put the penalty in scale with these two.
+    from pathlib import Path
+
+    from flexjoint import ControllerSpec, simulate
+
+    no_torque = simulate(ControllerSpec("single-pd", kp=0.0, kd=0.0)).cost
+    assert abs(no_torque - _no_torque_cost()) < 1e-9
+    zero_gains = simulate(paper_preset("pd-pd").with_flat(kp1=0.0, kd1=0.0, kp2=0.0, kd2=0.0)).cost
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "tuning.md").read_text(encoding="utf-8")
+    assert f"costs {no_torque:.1f} rad; pd-pd with all four gains zero costs {zero_gains:.0f} rad" in doc
+    import flexjoint.tuning.objective as objective
+
+    assert f"J = {no_torque:.1f} rad" in " ".join((objective.__doc__ or "").split())
+    assert f"still acts, {zero_gains:.0f} rad" in " ".join((objective.__doc__ or "").split())
+
+
+def test_doc_tuner_overhead_ratios():
+    # docs/tuning.md quotes TPE's and CMA-ES's overhead as fractions of the paper tuner's,
+    # from the recorded benchmark (benchmarks/results/tuning.json).
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    recorded = json.loads((root / "benchmarks" / "results" / "tuning.json").read_text())
+    rows = {r["tuner"]: r for r in recorded["per_tuner"] if r["disturbance"] == "none"}
+    paper = rows["paper"]["tuner_time_s"]
+    doc = " ".join((root / "docs" / "tuning.md").read_text(encoding="utf-8").split())
+    assert (f"at about 1/{paper / rows['tpe']['tuner_time_s']:.0f} and 1/{paper / rows['cmaes']['tuner_time_s']:.0f} "
+            "of the paper tuner's overhead") in doc

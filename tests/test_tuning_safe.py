@@ -2,16 +2,61 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+import scipy.linalg
 
+from flexjoint import ControllerSpec, PlantParams, control, dynamics
 from flexjoint.analysis import is_stable_batch, spectral_radius_batch
 from flexjoint.cli import main
 from flexjoint.errors import ConfigError, StudyError
-from flexjoint.tuning import DEFAULT_TUNER, Study, default_space, make_tuner
+from flexjoint.tuning import DEFAULT_TUNER, SearchSpace, Study, default_space, make_tuner
 from flexjoint.tuning.safe import NoCertifiedGainsError
 
 SPACE = default_space("pd-pd")
+
+#: pd-pd gains at the stability edge: stable under the simulator's Euler map, unstable
+#: under the exact zero-order hold (the machine's sampled-data loop).
+EDGE = {"kp1": 30.19, "kd1": 1.107, "kp2": 142.34, "kd2": 11.46}
+#: A small box around EDGE in which the Euler check alone passes many ZOH-unstable gains.
+EDGE_BOX = {"kp1": (28.19, 32.19), "kd1": (0.907, 1.307), "kp2": (137.34, 147.34), "kd2": (10.46, 12.46)}
+
+
+def independent_maps(gains: dict[str, float], set_point: float = 1.0, tc: float = 0.05, dt: float = 0.005):
+    """Spectral radii (Euler, exact ZOH) of the pd-pd loop, computed without flexjoint.analysis.
+
+    The linearization is a central finite difference of the public ``dynamics`` and
+    ``control`` at the equilibrium; the ZOH map is ``scipy.linalg.expm`` of the
+    augmented continuous matrix ``[[A, B], [0, 0]] Tc``, the Euler map 10 explicit steps.
+    """
+    p = PlantParams()
+    spec = ControllerSpec("pd-pd", **gains)
+    xs = np.array([set_point, 0.0, set_point + p.mgl * math.cos(set_point) / p.k, 0.0])
+    us = control(xs, set_point, 0.0, spec).u
+    h = 1e-6
+    eye = np.eye(4)
+    a = np.column_stack([(dynamics(xs + h * e, us) - dynamics(xs - h * e, us)) / (2 * h) for e in eye])
+    b = (dynamics(xs, us + h) - dynamics(xs, us - h)) / (2 * h)
+    k = np.array([(control(xs + h * e, set_point, 0.0, spec).u - control(xs - h * e, set_point, 0.0, spec).u)
+                  / (2 * h) for e in eye])
+    aug = np.zeros((5, 5))
+    aug[:4, :4], aug[:4, 4] = a * tc, b * tc
+    e = scipy.linalg.expm(aug)
+    zoh = e[:4, :4] + np.outer(e[:4, 4], k)
+    n = round(tc / dt)
+    phi, gam = eye.copy(), np.zeros(4)
+    for _ in range(n):
+        gam = (eye + dt * a) @ gam + dt * b
+        phi = (eye + dt * a) @ phi
+    euler = phi + np.outer(gam, k)
+    rho = [float(np.max(np.abs(np.linalg.eigvals(m)))) for m in (euler, zoh)]
+    return rho[0], rho[1]
+
+
+def edge_space() -> SearchSpace:
+    return SearchSpace("pd-pd", EDGE_BOX)
 
 
 def run(budget: int, seed: int = 0, path=None, **kw):
@@ -88,8 +133,80 @@ def test_cli_single_pd_exit_2(tmp_path, capsys):
     assert "passes the stability check" in err and len(err.strip().splitlines()) == 1
 
 
+def test_edge_example_refused_by_default_accepted_on_the_simulator_map():
+    euler, zoh = independent_maps(EDGE)
+    assert round(euler, 3) == 0.948 and round(zoh, 3) == 1.074  # the numbers the docs quote
+    row = np.array([[EDGE[n] for n in SPACE.names]])
+    default = make_tuner("safe-bo", SPACE, 0, 10)
+    euler_only = make_tuner("safe-bo", SPACE, 0, 10, {"stability_maps": "simulator"})
+    zoh_only = make_tuner("safe-bo", SPACE, 0, 10, {"stability_maps": "zoh"})
+    assert default.options["stability_maps"] == "both"
+    assert not default.certify(row)[0]
+    assert euler_only.certify(row)[0]
+    assert not zoh_only.certify(row)[0]
+    # the analysis' fast check agrees with the independent computation
+    g = SPACE.gains_array([EDGE])
+    np.testing.assert_allclose(spectral_radius_batch("pd-pd", g, method="euler"), euler, atol=1e-6)
+    np.testing.assert_allclose(spectral_radius_batch("pd-pd", g, method="zoh"), zoh, atol=1e-6)
+    np.testing.assert_allclose(spectral_radius_batch("pd-pd", g, method=("euler", "zoh")), zoh, atol=1e-6)
+    assert not is_stable_batch("pd-pd", g)[0] and is_stable_batch("pd-pd", g, maps="simulator")[0]
+
+
+def test_edge_box_is_a_real_test():
+    # Inside the box, a good share of the gains the Euler check alone passes are unstable on the machine.
+    rng = np.random.default_rng(5)
+    lo = np.array([EDGE_BOX[n][0] for n in SPACE.names])
+    hi = np.array([EDGE_BOX[n][1] for n in SPACE.names])
+    rows = lo + rng.random((150, 4)) * (hi - lo)
+    rho = np.array([independent_maps(dict(zip(SPACE.names, r, strict=True))) for r in rows])
+    euler_pass = rho[:, 0] < 0.95
+    machine_unstable = rho[:, 1] >= 1.0
+    assert (euler_pass & machine_unstable).sum() >= 0.2 * euler_pass.sum() > 0
+    assert (euler_pass & (rho[:, 1] < 0.95)).any()
+
+
+def _edge_study(**options):
+    with Study(None, edge_space(), tuner="safe-bo", seed=2, budget=16, tuner_options=options) as st:
+        return st.run(progress=False)
+
+
+def test_edge_box_study_runs_no_machine_unstable_episode():
+    res = _edge_study()
+    assert res.episodes == 16 and res.unstable_episodes == 0
+    for prm in res.params:
+        euler, zoh = independent_maps(prm)
+        assert euler < 0.95 and zoh < 0.95, (prm, euler, zoh)
+
+
+def test_edge_box_simulator_only_runs_machine_unstable_episodes():
+    # What the default prevents: certified on the Euler map only, the same study runs gains
+    # whose exact sampled-data loop is unstable; the study reports them as unstable episodes.
+    res = _edge_study(stability_maps="simulator")
+    rho = np.array([independent_maps(prm) for prm in res.params])
+    assert np.all(rho[:, 0] < 0.95)
+    bad = rho[:, 1] >= 1.0
+    assert bad.any()
+    assert res.unstable_episodes == int(bad.sum())
+
+
 @pytest.mark.parametrize("options", [{"margin": 1.5}, {"margin": -0.1}, {"n_init": 0}, {"n_candidates": 2},
-                                     {"horizon": 0}, {"bogus": 1}])
+                                     {"horizon": 0}, {"bogus": 1}, {"stability_maps": "euler"}])
 def test_bad_options(options):
     with pytest.raises(ConfigError):
         make_tuner("safe-bo", SPACE, 0, 10, options)
+
+
+def test_cli_single_pd_on_the_exact_map(tmp_path, capsys):
+    # --integrator exact makes the simulator's map the exact ZOH map: the single PD, refused
+    # under Euler, has certified gains there (margin 0: none reaches rho < 0.95).
+    import json
+
+    rc = main(["tune", "--controller", "single-pd", "--integrator", "exact", "--tuner-option", "margin=0",
+               "--study", str(tmp_path / "s.sqlite"), "--budget", "4", "--no-progress", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["config"]["sim"]["integrator"] == "exact" and out["unstable_episodes"] == 0
+    kp, kd = out["best_params"]["kp"], out["best_params"]["kd"]
+    g = np.zeros((1, 14))
+    g[0, 12:14] = kp, kd
+    assert spectral_radius_batch("single-pd", g, method="zoh")[0] < 1 < spectral_radius_batch("single-pd", g)[0]

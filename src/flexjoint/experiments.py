@@ -237,8 +237,81 @@ def _tracking_figures(run: _Run, kind: str, specs: dict[str, ControllerSpec], se
     return names
 
 
-def _single_pd_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) -> tuple[str, dict[str, Any]]:
+#: The single-PD study on the machine's map: exact zero-order-hold integrator, so safe-bo
+#: certifies on the exact ZOH map; margin 0 because no single-PD pair of the box has a
+#: ZOH spectral radius below 0.95 (docs/stability.md §3).
+SINGLE_PD_EXACT_OPTIONS: dict[str, Any] = {"margin": 0.0}
+
+
+def _single_pd_exact(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
+    """Tune the single PD with the exact integrator (safe-bo certifying on the exact ZOH map)."""
+    from .simulate import SimConfig
+    from .tuning import Study, default_space
+    from .tuning.safe import NoCertifiedGainsError
+
+    path = run.out / "studies" / "safe-bo" / "single-pd_exact.sqlite"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run.log("[reproduce] single PD on the exact zero-order-hold loop (safe-bo, exact integrator) …")
+    try:
+        with Study(path, default_space("single-pd"), tuner="safe-bo", seed=opts.seed,
+                   budget=opts.stage_budget, disturbance=opts.tuning_disturbance,
+                   config=SimConfig(integrator="exact"), tuner_options=SINGLE_PD_EXACT_OPTIONS,
+                   elsewhere="another --output directory") as st:
+            res = st.run(progress=False)
+    except NoCertifiedGainsError as exc:
+        return {"tuned": False, "reason": str(exc), "options": dict(SINGLE_PD_EXACT_OPTIONS)}
+    if res.interrupted:
+        raise KeyboardInterrupt
+    out: dict[str, Any] = {"tuned": res.best_spec is not None, "options": dict(SINGLE_PD_EXACT_OPTIONS),
+                           "study": _stage_summary(res)}
+    if res.best_spec is None:
+        out["reason"] = f"all {res.episodes} episodes diverged"
+    else:
+        out["spec"] = res.best_spec
+    return out
+
+
+def _single_pd_box(n_kp: int = 151, n_kd: int = 61) -> dict[str, Any]:
+    """Spectral radii of the single-PD loop on a grid of the paper's box, both maps."""
+    from .analysis import spectral_radius_batch
+    from .controllers import GAIN_FIELDS
+    from .tuning import default_space
+
+    space = default_space("single-pd")
+    (kp_lo, kd_lo), (kp_hi, kd_hi) = space.lower, space.upper
+    kp, kd = np.meshgrid(np.linspace(kp_lo, kp_hi, n_kp), np.linspace(kd_lo, kd_hi, n_kd), indexing="ij")
+    g = np.zeros((kp.size, len(GAIN_FIELDS)))
+    g[:, GAIN_FIELDS.index("kp")], g[:, GAIN_FIELDS.index("kd")] = kp.ravel(), kd.ravel()
+    out: dict[str, Any] = {"grid": [n_kp, n_kd]}
+    for method in ("euler", "zoh"):
+        rho = spectral_radius_batch("single-pd", g, method=method)
+        i = int(np.argmin(rho))
+        out[method] = {"stable_fraction": float(np.mean(rho < 1.0)), "min_spectral_radius": float(rho[i]),
+                       "argmin": {"kp": float(kp.ravel()[i]), "kd": float(kd.ravel()[i])}}
+    return out
+
+
+def _single_pd_row(spec: ControllerSpec) -> dict[str, Any]:
+    """One single-PD gain pair: spectral radii of both maps, an Euler and an exact episode."""
+    from .analysis import spectral_radius_batch
+    from .simulate import SimConfig
+
+    g = spec.to_array()
+    row: dict[str, Any] = {"kp": spec.kp, "kd": spec.kd,
+                           "spectral_radius_euler": float(spectral_radius_batch("single-pd", g, method="euler")[0]),
+                           "spectral_radius_zoh": float(spectral_radius_batch("single-pd", g, method="zoh")[0])}
+    for key, cfg in (("euler", None), ("exact", SimConfig(integrator="exact"))):
+        tr = simulate(spec, config=cfg)
+        row[key] = {"diverged": tr.diverged, "cost": tr.cost,
+                    "diverged_at_s": float(tr.t[-1]) if tr.diverged else None}
+    return row
+
+
+def _single_pd_figure(
+    run: _Run, specs: dict[str, dict[str, ControllerSpec]], exact: ControllerSpec | None = None,
+) -> tuple[str, dict[str, Any]]:
     from .plots import pyplot, save_figure
+    from .simulate import SimConfig
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6))
@@ -250,12 +323,19 @@ def _single_pd_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) ->
             lab += f", diverged at t = {tr.t[-1]:.2f} s"
         ax.plot(tr.t, np.clip(tr.states[:, 0], -3, 3), color=f"C{i}", label=lab)
         info[key] = {"diverged": tr.diverged, "cost": tr.cost,
-                     "diverged_at_s": float(tr.t[-1]) if tr.diverged else None}
+                     "diverged_at_s": float(tr.t[-1]) if tr.diverged else None,
+                     **_single_pd_row(group["single-pd"])}
+    if exact is not None:
+        tr = simulate(exact, config=SimConfig(integrator="exact"))
+        lab = (f"flexjoint, exact ZOH (kp={tr.controller.kp:.4g}, kd={tr.controller.kd:.4g}), "
+               "exact integrator" + (f", diverged at t = {tr.t[-1]:.2f} s" if tr.diverged else ""))
+        ax.plot(tr.t, np.clip(tr.states[:, 0], -3, 3), color=f"C{len(specs)}", ls="-.", label=lab)
     ax.axhline(1.0, color="k", ls="--", lw=1, label="reference")
     ax.set_ylim(-3.2, 3.2)
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("link angle $x_1$ (rad), clipped to ±3")
-    ax.set_title("single PD (ablation baseline), step reference, no disturbance")
+    ax.set_title("single PD (ablation baseline), step reference, no disturbance"
+                 + ("; Euler unless marked exact" if exact is not None else ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     return run.fig(save_figure(fig, run.out / "single_pd", ("png", "svg"))), info
@@ -352,6 +432,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         if name not in specs["flexjoint"]:
             specs["flexjoint"][name] = specs["paper_protocol"][name]
             not_tuned[name] = next(iter(protocol[DEFAULT_TUNER].skipped.values()), "not tuned")
+    single_exact = _single_pd_exact(opts, run)
     t_tune = time.perf_counter() - t_start
     run.log("[reproduce] evaluating the three parameter sets …")
     evaluation = {key: _evaluate(group, seeds) for key, group in specs.items()}
@@ -362,7 +443,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     figures["convergence"] = _convergence_figures(run, protocol)
     figures["step"] = _tracking_figures(run, "step", specs["published"], fig_seed)
     figures["sine"] = _tracking_figures(run, "sine", specs["published"], fig_seed)
-    figures["single_pd"], single_info = _single_pd_figure(run, specs)
+    figures["single_pd"], single_info = _single_pd_figure(run, specs, single_exact.get("spec"))
     figures["ablation"] = _ablation_figure(run, specs["published"], fig_seed)
     figures["better_tuning"] = _better_tuning_figure(run, specs)
     figures["fuzzy"] = _fuzzy_figures(run)
@@ -379,6 +460,11 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "evaluation": evaluation,
         "stability": stability,
         "single_pd": single_info,
+        "single_pd_exact": {
+            **{k: v for k, v in single_exact.items() if k != "spec"},
+            **({"row": _single_pd_row(single_exact["spec"])} if "spec" in single_exact else {}),
+            "box": _single_pd_box(),
+        },
         "flexjoint_not_tuned": not_tuned,
         "figures": figures,
         "timing_s": {"tuning": t_tune},
@@ -397,6 +483,21 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     return results
 
 
+def _stage_summary(st: Any) -> dict[str, Any]:
+    """What the report needs of one study."""
+    return {
+        "controller": st.controller,
+        "best_cost": st.best_cost,
+        "best_params": st.best_params,
+        "episodes": st.episodes,
+        "unstable_episodes": st.unstable_episodes,
+        "wall_time_s": st.wall_time_s,
+        "sim_time_s": st.sim_time_s,
+        "tuner_time_s": st.tuner_time_s,
+        "best_so_far": st.best_so_far.tolist(),
+    }
+
+
 def _study_summary(res: Any) -> dict[str, Any]:
     """What the report needs of one protocol run (every study's outcome and timing)."""
     return {
@@ -404,20 +505,7 @@ def _study_summary(res: Any) -> dict[str, Any]:
         "sim_time_s": res.sim_time_s,
         "tuner_time_s": res.tuner_time_s,
         "skipped": dict(res.skipped),
-        "stages": {
-            name: {
-                "controller": st.controller,
-                "best_cost": st.best_cost,
-                "best_params": st.best_params,
-                "episodes": st.episodes,
-                "unstable_episodes": st.unstable_episodes,
-                "wall_time_s": st.wall_time_s,
-                "sim_time_s": st.sim_time_s,
-                "tuner_time_s": st.tuner_time_s,
-                "best_so_far": st.best_so_far.tolist(),
-            }
-            for name, st in res.studies.items()
-        },
+        "stages": {name: _stage_summary(st) for name, st in res.studies.items()},
     }
 
 
@@ -451,9 +539,9 @@ def _write_tables(run: _Run, results: dict[str, Any]) -> None:
                 ev[k][n]["step_final_error"], ev[k][n]["step_peak_torque"]] for k in SETS for n in CONTROLLERS])
     st = results["stability"]
     run.table("stability", ["set", "controller", "spectral_radius_zoh", "spectral_radius_euler",
-                            "theorem1_all", "tf_num", "tf_den"],
+                            "locally_stable", "theorem1_all", "tf_num", "tf_den"],
               [[k, n, st[k][n]["spectral_radius_zoh"], st[k][n]["spectral_radius_euler"],
-                all(st[k][n]["theorem1_conditions"].values()),
+                st[k][n]["locally_stable"], all(st[k][n]["theorem1_conditions"].values()),
                 " ".join(f"{c:.6g}" for c in st[k][n]["tf_num"]),
                 " ".join(f"{c:.6g}" for c in st[k][n]["tf_den"])] for k in SETS for n in ("pd-pd", "fuzzy-fuzzy")])
 

@@ -76,6 +76,65 @@ def _img(name: str, alt: str) -> str:
     return f"![{alt}]({name})"
 
 
+def _episode(e: dict[str, Any] | None) -> str:
+    if not e:
+        return "—"
+    if e["diverged"]:
+        return f"diverges at t = {_f(e['diverged_at_s'], 3)} s"
+    return f"J = {_f(e['cost'])} rad"
+
+
+def _single_pd_machine(add: Any, r: dict[str, Any]) -> None:
+    """The single PD under the simulator's Euler map and under the exact zero-order hold."""
+    ex = r.get("single_pd_exact")
+    if not ex:
+        return
+    sp = r["single_pd"]
+    box = ex["box"]
+    not_tuned = r.get("flexjoint_not_tuned", {})
+    rows = []
+    for s in SETS:
+        info = sp[s]
+        label = TITLES[s] + (" (not tuned: safe-bo refused, column repeats the paper protocol)"
+                             if s == "flexjoint" and "single-pd" in not_tuned else "")
+        rows.append([label, info.get("kp"), info.get("kd"), info.get("spectral_radius_euler"),
+                     info.get("spectral_radius_zoh"), _episode(info.get("euler")), _episode(info.get("exact"))])
+    row = ex.get("row")
+    if row is not None:
+        rows.append(["flexjoint on the exact ZOH map (exact integrator)", row["kp"], row["kd"],
+                     row["spectral_radius_euler"], row["spectral_radius_zoh"], _episode(row["euler"]),
+                     _episode(row["exact"])])
+    add("**The single PD on the machine.** The simulator's map (10 Euler steps per control period) and "
+        "the exact zero-order-hold map of the continuous plant (the real machine's sampled-data loop) "
+        "disagree near the stability edge. On a "
+        f"{box['grid'][0]} × {box['grid'][1]} grid of the single-PD box, the Euler map is stable for "
+        f"{100 * box['euler']['stable_fraction']:.2f} % of the gain pairs (smallest spectral radius "
+        f"{box['euler']['min_spectral_radius']:.4f} at kp = {_f(box['euler']['argmin']['kp'])}, "
+        f"kd = {_f(box['euler']['argmin']['kd'])}), the exact ZOH map for "
+        f"{100 * box['zoh']['stable_fraction']:.2f} % (smallest {box['zoh']['min_spectral_radius']:.4f} at "
+        f"kp = {_f(box['zoh']['argmin']['kp'])}, kd = {_f(box['zoh']['argmin']['kd'])}).\n")
+    add(_table(["single PD", "kp", "kd", "ρ (Euler)", "ρ (exact ZOH)", "Euler episode",
+                "exact-integrator episode"], rows) + "\n")
+    if row is not None:
+        st = ex["study"]
+        euler_ok = box["euler"]["stable_fraction"] > 0
+        add(("Because no single-PD pair of the box is locally stable under the Euler map, "
+             if not euler_ok else "")
+            + "the paper's conclusion that a single PD cannot stabilize the plant is "
+            + ("partly an artefact of its Euler simulation" if not euler_ok else "not supported here")
+            + f": tuned with the exact integrator ({st['episodes']} episodes, safe-bo certifying on the exact "
+            f"ZOH map with margin {ex['options']['margin']:g}, {st['unstable_episodes']} unstable episodes), "
+            f"the single PD kp = {_f(row['kp'])}, kd = {_f(row['kd'])} has ZOH spectral radius "
+            f"{row['spectral_radius_zoh']:.4f} (Euler map: {row['spectral_radius_euler']:.4f}); its "
+            f"exact-integrator episode gives {_episode(row['exact'])}, its Euler episode "
+            f"{_episode(row['euler'])}. Local stability "
+            "is not performance: with ρ this close to 1 a small error needs "
+            f"{_f(-1.0 / math.log(row['spectral_radius_zoh']), 3)} control periods to shrink by a factor e "
+            "(and grows on the way), so the single PD stays far behind the cascades.\n")
+    else:
+        add(f"flexjoint did not tune a single PD on the exact ZOH map: {ex.get('reason', 'not run')}.\n")
+
+
 def write_report(out: Path, r: dict[str, Any]) -> Path:
     """Write ``out/report.md`` from the results dictionary; return its path."""
     o = r["options"]
@@ -170,10 +229,11 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
         if info["diverged"]:
             words.append(f"{TITLES[s]}: diverges (at t = {_f(info['diverged_at_s'], 3)} s)")
         else:
-            words.append(f"{TITLES[s]}: stable, J = {_f(info['cost'])} rad")
+            words.append(f"{TITLES[s]}: does not diverge, J = {_f(info['cost'])} rad")
     add("Single PD (torque straight from link errors): " + "; ".join(words) + ". The paper reports that its "
         "single PD oscillates; in this simulation (forward Euler, 50 ms hold) the published gains "
         + ("diverge." if sp["published"]["diverged"] else "do not diverge.") + "\n")
+    _single_pd_machine(add, r)
     add(_img(fig["ablation"], "ablation") + "\n")
     arows = [[PAPER_NAMES[c], *(ev[s][c][m] for s in SETS for m in ("cost_step", "cost_step_uniform_mean"))]
              for c in CONTROLLERS]
@@ -190,7 +250,9 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
         "x3d' = 0), derived symbolically; the paper's block-triangular Jacobian (assumes e3' = e4) and "
         "Theorem 1; and the true loop linearized about the set point with gravity, as continuous time and "
         "as the sampled-data map of one 50 ms period (exact ZOH and the simulator's 10 Euler steps). "
-        "Spectral radius < 1 means locally stable. See docs/stability.md for the derivation.\n")
+        "A loop is called locally stable when both spectral radii are below 1: stable in the simulation "
+        "and in the exact sampled-data loop of the continuous plant (the machine's). See docs/stability.md "
+        "for the derivation.\n")
     rows = []
     for s in SETS:
         for c in ("pd-pd", "fuzzy-fuzzy"):
@@ -200,10 +262,10 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
                          "all hold" if all(a["theorem1_conditions"].values()) else
                          "fails: " + ", ".join(k for k, v in a["theorem1_conditions"].items() if not v),
                          _eigs(a["closed_loop_eigs_continuous"]), a["spectral_radius_zoh"],
-                         a["spectral_radius_euler"]])
+                         a["spectral_radius_euler"], a["locally_stable"]])
     add(_table(["set", "controller", "TF numerator", "TF denominator", "TF poles", "paper Jacobian eigs",
-                "… FLR worst case", "Theorem 1", "true loop eigs (continuous)", "ρ (ZOH)", "ρ (Euler)"], rows)
-        + "\n")
+                "… FLR worst case", "Theorem 1", "true loop eigs (continuous)", "ρ (ZOH)", "ρ (Euler)",
+                "locally stable (both maps)"], rows) + "\n")
 
     # ------------------------------------------------------------------ fuzzy
     add("## 7. Fuzzy regulators\n")

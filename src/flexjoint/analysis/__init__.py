@@ -13,7 +13,9 @@ result is checked numerically against the compiled plant and control law.
   10-step Euler map.
 * :func:`fuzzy_corners` — frozen-gain corners of the FLR output box.
 * :func:`region_of_attraction` — grid of initial states by batch simulation.
-* :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check.
+* :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check
+  (by default against both the simulator's map and the exact ZOH map,
+  :func:`stability_methods`).
 * :func:`analyze` → :class:`StabilityReport`; :func:`analyze_to_json` for the CLI.
 
 See ``docs/stability.md`` for the derivation and the numbers.
@@ -21,7 +23,13 @@ See ``docs/stability.md`` for the derivation and the numbers.
 
 from __future__ import annotations
 
-from .fast import effective_gains_batch, is_stable_batch, spectral_radius_batch
+from .fast import (
+    STABILITY_MAPS,
+    effective_gains_batch,
+    is_stable_batch,
+    spectral_radius_batch,
+    stability_methods,
+)
 from .linear import (
     DISCRETIZATIONS,
     THEOREM1_NAMES,
@@ -50,6 +58,7 @@ from .roa import STATE_NAMES, RegionOfAttraction, default_range, plot_regions, r
 __all__ = [
     "DISCRETIZATIONS",
     "JSON_KEYS",
+    "STABILITY_MAPS",
     "STATE_NAMES",
     "THEOREM1_NAMES",
     "CornerResult",
@@ -77,6 +86,7 @@ __all__ = [
     "plot_regions",
     "region_of_attraction",
     "spectral_radius_batch",
+    "stability_methods",
     "theorem1_conditions",
     "transfer_function",
     "worst_case_gains",

@@ -1,8 +1,29 @@
-"""Fast, vectorized local-stability check for tuners (issue 3 item 7).
+"""Fast, vectorized local-stability check for tuners.
 
 :func:`spectral_radius_batch` returns the spectral radius of the linearized
-one-control-period map ``M = Φ + Γ Kᵀ`` for many gain sets at once;
-:func:`is_stable_batch` thresholds it. The construction is the one of
+one-control-period map ``M = Φ + Γ Kᵀ`` for many gain sets at once (or the larger
+radius of several maps); :func:`is_stable_batch` thresholds it.
+
+**Which map.** A gain set is called stable when the loop is locally stable both in the
+simulator and on the machine: the larger spectral radius of the simulator's own map
+(``method``: ``euler`` = ``Tc/dt`` forward-Euler steps, the default; ``rk4``; or
+``zoh`` for the exact integrator) and of the exact zero-order-hold map of the
+continuous plant (``zoh``, the physical sampled-data loop) must be below
+``1 - margin``. :data:`STABILITY_MAPS` names the choices (``maps=``):
+
+* ``"both"`` (default) — both maps: every gain set passed is locally stable in the
+  simulated episodes *and* in the sampled-data loop of the real (continuous) plant;
+* ``"simulator"`` — the simulator's map only: the linearized simulated loop is stable
+  (what the episodes show), but the machine's loop may not be — near the stability
+  edge the two disagree (about 0.6 % of the paper's pd-pd box is stable under the Euler
+  map and unstable under the exact ZOH map);
+* ``"zoh"`` — the exact ZOH map only: stable on the machine (as far as the model goes),
+  but a simulated Euler episode may still grow.
+
+:func:`stability_methods` turns a choice into the discretizations to check, one source
+for the tuners, the studies, the analysis report and ``flexjoint reproduce``.
+
+The construction is the one of
 :func:`flexjoint.analysis.linear.linearize` and
 :func:`flexjoint.analysis.linear.discretize`, in batch:
 
@@ -25,6 +46,7 @@ eigenvalue problem each), after a one-off symbolic setup of a fraction of a seco
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -37,9 +59,60 @@ from ..plant import PlantParams
 from ._symbolic import equilibrium_jacobian_functions
 from .linear import DISCRETIZATIONS, _domains, _plant, period_matrices
 
-__all__ = ["effective_gains_batch", "is_stable_batch", "spectral_radius_batch"]
+__all__ = [
+    "STABILITY_MAPS", "effective_gains_batch", "is_stable_batch", "spectral_radius_batch",
+    "stability_methods",
+]
 
 _N = len(GAIN_FIELDS)
+
+#: Which one-period maps a stability verdict checks (see the module docstring).
+STABILITY_MAPS: tuple[str, ...] = ("both", "simulator", "zoh")
+
+
+def stability_methods(simulator: str = "euler", maps: str = "both") -> tuple[str, ...]:
+    """The discretizations a stability verdict checks.
+
+    Parameters
+    ----------
+    simulator : {"euler", "rk4", "zoh"}
+        The simulator's own map (:attr:`flexjoint.SimConfig.discretization`: ``zoh``
+        for the exact integrator).
+    maps : {"both", "simulator", "zoh"}
+        ``both``: the simulator's map and the exact zero-order-hold map; ``simulator``:
+        the simulator's map only; ``zoh``: the exact zero-order-hold map only.
+
+    Returns
+    -------
+    tuple of str
+        Distinct method names for :func:`spectral_radius_batch`.
+
+    Examples
+    --------
+    >>> stability_methods()
+    ('euler', 'zoh')
+    >>> stability_methods("zoh"), stability_methods("euler", "simulator")
+    (('zoh',), ('euler',))
+    """
+    if simulator not in DISCRETIZATIONS:
+        raise ConfigError(f"unknown discretization {simulator!r}; choose one of {', '.join(DISCRETIZATIONS)}")
+    if maps not in STABILITY_MAPS:
+        raise ConfigError(f"unknown stability maps {maps!r}; choose one of {', '.join(STABILITY_MAPS)}")
+    if maps == "simulator":
+        return (simulator,)
+    if maps == "zoh":
+        return ("zoh",)
+    return (simulator,) if simulator == "zoh" else (simulator, "zoh")
+
+
+def _methods(method: str | Sequence[str]) -> tuple[str, ...]:
+    names = (method,) if isinstance(method, str) else tuple(method)
+    if not names:
+        raise ConfigError("give at least one discretization method")
+    for m in names:
+        if not isinstance(m, str) or m not in DISCRETIZATIONS:
+            raise ConfigError(f"unknown method {m!r}; choose one of {', '.join(DISCRETIZATIONS)}")
+    return tuple(dict.fromkeys(names))
 
 
 @lru_cache(maxsize=16)
@@ -100,6 +173,41 @@ def _cascade_period(
     return phi, gam
 
 
+def _expm_batch(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``expm`` of stacked small matrices ``(B, n, n)`` by scaling and squaring.
+
+    Every matrix is scaled by ``2**-s`` so that its 1-norm is at most 1/4, the Taylor
+    series is summed to degree 14 (truncation below 1e-20 relative), and the result is
+    squared ``s`` times. For the 5×5 ZOH blocks of the single-PD loop this is about a
+    hundred times faster than :func:`scipy.linalg.expm` on a stack, and agrees with it to
+    rounding (tested).
+    """
+    norm = float(np.max(np.sum(np.abs(m), axis=-2))) if m.size else 0.0
+    s = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    a = m / 2.0**s
+    eye = np.broadcast_to(np.eye(m.shape[-1]), m.shape)
+    out = eye + a / 14.0
+    for j in range(13, 0, -1):
+        out = eye + (a @ out) / j
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def _period_batch(
+    a: NDArray[np.float64], b: NDArray[np.float64], method: str, control_period: float, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`period_matrices` for stacks, with the batched ``expm`` for ``zoh``."""
+    if method != "zoh":
+        return period_matrices(a, b, method, control_period, dt)
+    nx = a.shape[-1]
+    aug = np.zeros((*a.shape[:-2], nx + 1, nx + 1))
+    aug[..., :nx, :nx] = a * control_period
+    aug[..., :nx, nx] = b * control_period
+    e = _expm_batch(aug)
+    return e[..., :nx, :nx], e[..., :nx, nx]
+
+
 def _single_equilibrium(kp: NDArray[np.float64], r: float, p: PlantParams) -> NDArray[np.float64]:
     """Vectorized bisection for the single-PD equilibrium link angle (``kp > 0``).
 
@@ -134,7 +242,7 @@ def spectral_radius_batch(
     gains: ArrayLike,
     plant: PlantParams | None = None,
     set_point: float = 1.0,
-    method: str = "euler",
+    method: str | Sequence[str] = "euler",
     *,
     control_period: float = 0.05,
     dt: float = 0.005,
@@ -153,10 +261,11 @@ def spectral_radius_batch(
         Plant parameters (the paper's by default).
     set_point : float
         Link set point ``x1d``, rad.
-    method : {"euler", "zoh", "rk4"}
+    method : {"euler", "zoh", "rk4"} or sequence of them
         ``euler`` (default): the exact map of the simulator's ``Tc/dt`` forward-Euler
         steps with the torque held; ``zoh``: the exact sampled-data map of the
-        continuous plant; ``rk4``: the simulator's RK4 option.
+        continuous plant; ``rk4``: the simulator's RK4 option. Several names (e.g.
+        ``stability_methods()``, i.e. ``("euler", "zoh")``) give the larger radius.
     control_period, dt : float
         ``Tc`` and the integration step, s.
     e_domain, de_domain : (float, float)
@@ -165,8 +274,9 @@ def spectral_radius_batch(
     Returns
     -------
     ndarray, shape (B,)
-        ``max |eig(M)|``; < 1 means locally asymptotically stable. For
-        ``single-pd`` rows with ``kp <= 0`` (no bracketed equilibrium) it is ``inf``.
+        ``max |eig(M)|`` (the maximum over the maps given); < 1 means locally
+        asymptotically stable. For ``single-pd`` rows with ``kp <= 0`` (no bracketed
+        equilibrium) it is ``inf``.
 
     Examples
     --------
@@ -176,8 +286,7 @@ def spectral_radius_batch(
     ((1,), True)
     """
     controller_mode(controller)
-    if method not in DISCRETIZATIONS:
-        raise ConfigError(f"unknown method {method!r}; choose one of {', '.join(DISCRETIZATIONS)}")
+    methods = _methods(method)
     p = _plant(plant)
     r = float(set_point)
     if not math.isfinite(r):
@@ -187,10 +296,13 @@ def spectral_radius_batch(
     pa = tuple(float(v) for v in p.to_array())
     if controller != "single-pd":
         eff = effective_gains_batch(controller, g, e_domain, de_domain)
-        phi, gam = _cascade_period(pa, r, method, float(control_period), float(dt))
         k = fns.K_cascade(r, eff[:, 0], eff[:, 1], eff[:, 2], eff[:, 3], *pa)
-        m = phi[None, :, :] + gam[None, :, None] * k[:, None, :]
-        return np.max(np.abs(np.linalg.eigvals(m)), axis=-1)
+        rho = np.zeros(g.shape[0])
+        for name in methods:
+            phi, gam = _cascade_period(pa, r, name, float(control_period), float(dt))
+            m = phi[None, :, :] + gam[None, :, None] * k[:, None, :]
+            rho = np.maximum(rho, np.max(np.abs(np.linalg.eigvals(m)), axis=-1))
+        return rho
     kp, kd = g[:, 12], g[:, 13]
     out = np.full(g.shape[0], np.inf)
     ok = kp > 0
@@ -198,10 +310,13 @@ def spectral_radius_batch(
         x1e = _single_equilibrium(kp[ok], r, p)
         a = fns.A(x1e, *pa).reshape(-1, 4, 4)
         b = fns.B(x1e, *pa).reshape(-1, 4)
-        phi, gam = period_matrices(a, b, method, float(control_period), float(dt))
         k = fns.K_single(x1e, kp[ok], kd[ok], *pa)
-        m = phi + gam[:, :, None] * k[:, None, :]
-        out[ok] = np.max(np.abs(np.linalg.eigvals(m)), axis=-1)
+        rho = np.zeros(int(ok.sum()))
+        for name in methods:
+            phi, gam = _period_batch(a, b, name, float(control_period), float(dt))
+            m = phi + gam[:, :, None] * k[:, None, :]
+            rho = np.maximum(rho, np.max(np.abs(np.linalg.eigvals(m)), axis=-1))
+        out[ok] = rho
     return out
 
 
@@ -213,25 +328,50 @@ def is_stable_batch(
     method: str = "euler",
     margin: float = 0.0,
     *,
+    maps: str = "both",
     control_period: float = 0.05,
     dt: float = 0.005,
     e_domain: tuple[float, float] = E_DOMAIN,
     de_domain: tuple[float, float] = DE_DOMAIN,
 ) -> NDArray[np.bool_]:
-    """Local stability of the equilibrium for many gain sets: ``ρ(M) < 1 - margin``.
+    """Local stability of the equilibrium for many gain sets: ``ρ < 1 - margin``.
 
-    Parameters are those of :func:`spectral_radius_batch`; ``margin`` (>= 0, < 1)
-    demands a contraction of at least ``1 - margin`` per control period.
+    By default ``ρ`` is the larger spectral radius of the simulator's map
+    (``method``) and of the exact zero-order-hold map, so a gain set passes only when
+    its loop is locally stable both in the simulation and on the machine.
+
+    Parameters
+    ----------
+    controller, gains, plant, set_point
+        As for :func:`spectral_radius_batch`.
+    method : {"euler", "rk4", "zoh"}
+        The simulator's own map (``zoh`` for the exact integrator).
+    margin : float
+        ``0 <= margin < 1``: demands a contraction of at least ``1 - margin`` per
+        control period.
+    maps : {"both", "simulator", "zoh"}
+        Which maps must pass (:func:`stability_methods`): both (default), the
+        simulator's only, or the exact ZOH map only.
+    control_period, dt, e_domain, de_domain
+        As for :func:`spectral_radius_batch`.
 
     Returns
     -------
     ndarray of bool, shape (B,)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexjoint.controllers import GAIN_FIELDS
+    >>> g = np.zeros(len(GAIN_FIELDS)); g[:4] = 30.19, 1.107, 142.34, 11.46
+    >>> bool(is_stable_batch("pd-pd", g, maps="simulator")[0]), bool(is_stable_batch("pd-pd", g)[0])
+    (True, False)
     """
     mg = float(margin)
     if not (math.isfinite(mg) and 0.0 <= mg < 1.0):
         raise ParameterError(f"margin must lie in [0, 1), got {margin!r}")
     rho = spectral_radius_batch(
-        controller, gains, plant, set_point, method, control_period=control_period, dt=dt,
-        e_domain=e_domain, de_domain=de_domain,
+        controller, gains, plant, set_point, stability_methods(method, maps),
+        control_period=control_period, dt=dt, e_domain=e_domain, de_domain=de_domain,
     )
     return np.asarray(rho < 1.0 - mg)

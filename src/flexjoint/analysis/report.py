@@ -130,6 +130,15 @@ class StabilityReport:
         Frozen-gain FLR-box corners (empty without FLRs).
     notes : tuple of str
         Explanations (the violated assumption, what applies to this controller).
+    simulator_method : {"euler", "rk4", "zoh"}
+        The map of the simulator's integrator (``config.discretization``): Euler by
+        default, ``zoh`` for the exact integrator.
+    rk4 : DiscreteMap or None
+        The RK4 map, computed only when the simulator uses RK4.
+
+    The stability verdict (:attr:`locally_stable`) takes both the simulator's map and
+    the exact ZOH map: the loop is called locally stable only when both spectral radii
+    are below 1 (stable in the simulated episodes and in the machine's sampled-data loop).
     """
 
     controller: str
@@ -148,6 +157,8 @@ class StabilityReport:
     euler: DiscreteMap
     corners: tuple[CornerResult, ...]
     notes: tuple[str, ...]
+    simulator_method: str = "euler"
+    rk4: DiscreteMap | None = None
 
     # -- the command-line contract's quantities
     @property
@@ -196,9 +207,54 @@ class StabilityReport:
         return self.euler.spectral_radius
 
     @property
+    def simulator_map(self) -> DiscreteMap:
+        """The one-period map of the simulator's integrator (:attr:`simulator_method`)."""
+        if self.simulator_method == "zoh":
+            return self.zoh
+        if self.simulator_method == "rk4" and self.rk4 is not None:
+            return self.rk4
+        return self.euler
+
+    @property
+    def spectral_radius_simulator(self) -> float:
+        """Spectral radius of the simulator's own one-period map."""
+        return self.simulator_map.spectral_radius
+
+    @property
+    def locally_stable_simulator(self) -> bool:
+        """The simulated loop (the simulator's map) is locally asymptotically stable."""
+        return self.simulator_map.spectral_radius < 1.0
+
+    @property
+    def locally_stable_zoh(self) -> bool:
+        """The exact zero-order-hold loop of the continuous plant (the machine's) is locally stable."""
+        return self.zoh.spectral_radius < 1.0
+
+    @property
     def locally_stable(self) -> bool:
-        """The simulated (Euler) sampled-data loop is locally asymptotically stable."""
-        return self.euler.spectral_radius < 1.0
+        """Locally asymptotically stable in the simulator *and* under the exact zero-order hold.
+
+        The larger spectral radius of the two one-period maps is below 1 (the rule of
+        :func:`flexjoint.analysis.is_stable_batch` with margin 0).
+        """
+        return self.locally_stable_simulator and self.locally_stable_zoh
+
+    @property
+    def stability_verdict(self) -> str:
+        """One sentence: is the loop locally stable, and on which map it fails if not."""
+        sim = self.simulator_map
+        label = _map_label(self.simulator_method, self.control_period, self.dt)
+        both = f"{label} ρ {sim.spectral_radius:.6f}" + (
+            "" if self.simulator_method == "zoh" else f", exact ZOH ρ {self.zoh.spectral_radius:.6f}")
+        if self.locally_stable:
+            return f"locally stable in the simulator and on the machine ({both})"
+        if self.locally_stable_simulator:
+            return (f"NOT stable: the simulated loop is stable but the exact zero-order-hold loop of the "
+                    f"continuous plant (the machine's) is not ({both})")
+        if self.locally_stable_zoh:
+            return (f"NOT stable in the simulation, although the exact zero-order-hold loop of the "
+                    f"continuous plant is ({both})")
+        return f"NOT stable: unstable in the simulator and on the machine ({both})"
 
     def to_dict(self) -> dict[str, Any]:
         """Everything as strict-JSON-safe data (complex as ``[re, im]``, no NaN/inf)."""
@@ -206,7 +262,6 @@ class StabilityReport:
             f.name: getattr(self, f.name) for f in dataclasses.fields(self)
         })
         out.update(analyze_to_json(self))
-        out["locally_stable"] = self.locally_stable
         return out
 
     def summary(self) -> str:
@@ -232,6 +287,11 @@ def _poly(coeffs: Sequence[float]) -> str:
         s = "" if pw == 0 else ("s" if pw == 1 else f"s^{pw}")
         terms.append(f"{c:.10g}" + (f" {s}" if s else ""))
     return " + ".join(terms)
+
+
+def _map_label(method: str, control_period: float, dt: float) -> str:
+    steps = round(control_period / dt)
+    return {"euler": f"Euler ({steps} steps)", "rk4": f"RK4 ({steps} steps)", "zoh": "ZOH"}[method]
 
 
 def _summary(r: StabilityReport) -> str:
@@ -287,13 +347,17 @@ def _summary(r: StabilityReport) -> str:
         "   exact vs finite-difference Jacobians, max |diff|: "
         + ", ".join(f"{k} {v:.2e}" for k, v in lin.fd_error.items()),
     ]
-    for dm, label in ((r.zoh, "ZOH"), (r.euler, f"Euler ({round(r.control_period / r.dt)} steps)")):
+    maps = [(r.zoh, "ZOH"), (r.euler, _map_label("euler", r.control_period, r.dt))]
+    if r.simulator_method == "rk4" and r.rk4 is not None:
+        maps.append((r.rk4, _map_label("rk4", r.control_period, r.dt)))
+    for dm, label in maps:
         lines += [
             f"   {label} map over Tc = {r.control_period:g} s: spectral radius "
             f"{dm.spectral_radius:.6f} ({'stable' if dm.spectral_radius < 1 else 'UNSTABLE'})",
             f"      z: {_fmt_eigs(dm.eigs)}",
             f"      log(z)/Tc: {_fmt_eigs(dm.continuous_equivalent)}",
         ]
+    lines.append(f"   verdict: {r.stability_verdict}")
     if r.corners:
         worst = max(r.corners, key=lambda c: c.spectral_radius_euler)
         lines += [
@@ -400,12 +464,15 @@ def _analyze(
     lin = linearize(spec, p, set_point, e_domain=cfg.e_domain, de_domain=cfg.de_domain)
     zoh = discretize(lin, "zoh", cfg.control_period, cfg.dt)
     eul = discretize(lin, "euler", cfg.control_period, cfg.dt)
+    rk4 = discretize(lin, "rk4", cfg.control_period, cfg.dt) if cfg.discretization == "rk4" else None
     if eul.open_loop_spectral_radius > 1:
+        x1e = lin.equilibrium.x[0]
+        rigid = ("gravity makes the rigid mode unstable at this set point (sin x1* > 0)"
+                 if math.sin(x1e) > 0 else "gravity does not destabilize the rigid mode here (sin x1* <= 0)")
         notes.append(
             "Open loop (torque held at equilibrium) the one-period map has spectral radius "
             f"{eul.open_loop_spectral_radius:.4f} (Euler) / {zoh.open_loop_spectral_radius:.4f} "
-            "(ZOH): gravity makes the rigid mode unstable away from the hanging position, and "
-            "forward Euler adds growth to the lightly damped flexible mode."
+            f"(ZOH): {rigid}, and forward Euler adds growth to the lightly damped flexible mode."
         )
     crn = fuzzy_corners(spec, p, set_point, cfg.control_period, cfg.dt) if corners else ()
     return StabilityReport(
@@ -413,6 +480,7 @@ def _analyze(
         control_period=float(cfg.control_period), dt=float(cfg.dt), transfer_function=tf,
         paper=paper, paper_fuzzy_worst=worst, fuzzy_worst_applied=applied, linearization=lin,
         zoh=zoh, euler=eul, corners=crn, notes=tuple(notes),
+        simulator_method=cfg.discretization, rk4=rk4,
     )
 
 
@@ -429,8 +497,11 @@ def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
     ``theorem1_conditions_fuzzy_worst``, ``violated_assumption`` (the note on
     ``e3' = e4``), ``true_e3_row`` (the true ``e3'`` row of the error Jacobian),
     ``true_error_jacobian_eigs`` (its eigenvalues), ``continuous_equivalent_zoh`` and
-    ``continuous_equivalent_euler`` (``log(z)/Tc`` of each map), ``locally_stable``
-    (Euler spectral radius < 1) and ``notes``.
+    ``continuous_equivalent_euler`` (``log(z)/Tc`` of each map), ``simulator_map``
+    (the simulator's discretization, ``euler`` by default), ``spectral_radius_simulator``,
+    ``locally_stable`` (stable in the simulator *and* under the exact ZOH: both spectral
+    radii < 1), ``locally_stable_simulator``, ``locally_stable_zoh``,
+    ``stability_verdict`` (one sentence) and ``notes``.
     """
     if not isinstance(report, StabilityReport):
         raise ConfigError(f"expected a StabilityReport, got {type(report).__name__}")
@@ -454,7 +525,12 @@ def analyze_to_json(report: StabilityReport) -> dict[str, Any]:
         "true_error_jacobian_eigs": None if report.paper is None else jsonable(report.paper.true_eigs),
         "continuous_equivalent_zoh": jsonable(report.zoh.continuous_equivalent),
         "continuous_equivalent_euler": jsonable(report.euler.continuous_equivalent),
+        "simulator_map": report.simulator_method,
+        "spectral_radius_simulator": jsonable(report.spectral_radius_simulator),
         "locally_stable": report.locally_stable,
+        "locally_stable_simulator": report.locally_stable_simulator,
+        "locally_stable_zoh": report.locally_stable_zoh,
+        "stability_verdict": report.stability_verdict,
         "notes": list(report.notes),
     }
     return out

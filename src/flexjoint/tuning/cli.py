@@ -32,6 +32,7 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``tune`` options to ``parser``."""
     from ..controllers import CONTROLLERS
     from ..disturbances import DISTURBANCES
+    from ..kernel import INTEGRATORS
     from ..references import REFERENCES
     from .objective import NOISE_MODES
     from .tuners import DEFAULT_TUNER, available_tuners
@@ -52,6 +53,9 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--redraw", default="euler", choices=("euler", "control"),
                    help="uniform disturbance: redraw every Euler step or every control step")
     p.add_argument("--reference", default="step", choices=REFERENCES, help="reference (default step)")
+    p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
+                   help="integrator of the episodes (default euler, the paper's); with 'exact' a safe "
+                        "tuner certifies on the exact zero-order-hold map")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
@@ -136,6 +140,7 @@ def run_tune(args: argparse.Namespace) -> int:
     from ..controllers import load_gains
     from ..disturbances import Disturbance
     from ..plant import load_plant
+    from ..simulate import SimConfig
     from .space import STAGE1_GAINS, SearchSpace, default_space
     from .study import Study
 
@@ -167,6 +172,7 @@ def run_tune(args: argparse.Namespace) -> int:
     with Study(
         args.study, space, tuner=args.tuner, seed=args.seed, budget=args.budget,
         disturbance=dist, reference=args.reference, plant=plant, repeats=args.repeats, noise=args.noise,
+        config=SimConfig(integrator=args.integrator),
         penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option),
     ) as study:
         result = study.run(progress=not args.no_progress)

@@ -24,8 +24,9 @@ Penalty
 -------
 An episode that diverges (SPEC.md §2) has cost ``+inf``. The tuner is told a finite
 value instead, the **penalty** ``P = 50 rad × n_control`` (``1e4`` rad for the default
-200 control steps: a mean link error of 50 rad at every sample, five times the cost of
-leaving the plant uncontrolled, J ≈ 2087 rad). Finite costs above ``P`` are clipped to
+200 control steps: a mean link error of 50 rad at every sample; applying no torque at all,
+``u ≡ 0``, costs J = 809.5 rad, and pd-pd with all gains zero, whose gravity feed-forward
+still acts, 2087 rad). Finite costs above ``P`` are clipped to
 ``P`` too, so a diverged episode is never ranked better than a finite one, and the
 tuner's targets stay within ``[0, P]``. With ``R`` repeats the tuner sees the mean of
 the per-repeat values ``min(J_r, P)``. The raw cost (mean of ``J_r``; ``inf`` if any

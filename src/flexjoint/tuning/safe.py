@@ -9,9 +9,12 @@ and models the cost poorly. This tuner:
 1. **never runs a gain set the analysis already shows unstable**: every candidate is
    checked with the vectorized spectral-radius test
    (:func:`flexjoint.analysis.is_stable_batch`, microseconds per gain set) against
-   the simulator's own sampled-data map, with a configurable margin
-   (``ρ < 1 - margin``); the check restricts the acquisition's domain, so it costs
-   no episode;
+   both the simulator's own sampled-data map (10 Euler steps per control period by
+   default) and the exact zero-order-hold map of the continuous plant — the loop of
+   the real machine — with a configurable margin: the larger spectral radius must be
+   below ``1 - margin``. The option ``stability_maps`` checks one map only. The check
+   (:meth:`SafeBOTuner.certify`) restricts the acquisition's domain, so it costs no
+   episode;
 2. starts from a scrambled Sobol design drawn from the *certified* part of the box;
 3. models ``log J`` with a scikit-learn Gaussian process — inputs normalized to the
    unit cube, constant × Matérn-5/2 ARD kernel plus a white-noise term (learned, so
@@ -148,8 +151,10 @@ class SafeBayesTuner:
             if self._init_pool.shape[0] == 0:
                 raise NoCertifiedGainsError(
                     "safe-bo: no gain set of the search box passes the stability check (1024 Sobol "
-                    "points tried), so no episode was run; widen the box, lower the margin, or use "
-                    "--tuner paper to search it without the check"
+                    "points tried), so no episode was run; widen the box, lower the margin "
+                    "(--tuner-option margin=...), certify on the exact zero-order-hold map only "
+                    "(--integrator exact or --tuner-option stability_maps=zoh), or use --tuner paper "
+                    "to search it without the check"
                 )
         return self._init_pool
 
@@ -246,9 +251,22 @@ class SafeBOTuner(Tuner):
     Options
     -------
     margin : float
-        Stability margin: only gains with spectral radius ``ρ < 1 - margin`` of the
-        simulator's one-period map (linearized at the set point) are ever run.
-        Default 0.05.
+        Stability margin: only gains whose one-period maps (linearized at the set
+        point) have spectral radius ``ρ < 1 - margin`` are ever run. Default 0.05.
+    stability_maps : {"both", "simulator", "zoh"}
+        Which maps must pass (:data:`flexjoint.analysis.STABILITY_MAPS`):
+
+        * ``"both"`` (default): the simulator's own map (the study's integrator: 10
+          Euler steps per control period by default, RK4 steps with ``rk4``, the exact
+          ZOH map with ``exact``) *and* the exact zero-order-hold map. Every gain set
+          run is locally stable in the simulated episodes and in the sampled-data loop
+          of the continuous plant, i.e. on the machine the model describes.
+        * ``"simulator"``: the simulator's map only. The episodes are locally stable,
+          but near the stability edge the machine's loop may not be (example: pd-pd
+          ``kp1, kd1, kp2, kd2 = 30.19, 1.107, 142.34, 11.46`` has Euler ρ 0.948 and
+          exact-ZOH ρ 1.074).
+        * ``"zoh"``: the exact ZOH map only: stable on the machine; a simulated Euler
+          episode may still grow (the study then counts it as unstable).
     n_init : int or None
         Initial Sobol design size (default ``max(2 d, 6)``).
     n_candidates : int
@@ -264,13 +282,22 @@ class SafeBOTuner(Tuner):
     """
 
     name = "safe-bo"
-    defaults: ClassVar[dict[str, Any]] = {"margin": 0.05, "n_init": None, "n_candidates": 1200, "horizon": 150}
+    defaults: ClassVar[dict[str, Any]] = {
+        "margin": 0.05, "stability_maps": "both", "n_init": None, "n_candidates": 1200, "horizon": 150,
+    }
 
     def __init__(self, space: SearchSpace, seed: int, budget: int, **options: Any) -> None:
         super().__init__(space, seed, budget, **options)
         margin = float(self.options["margin"])
         if not (math.isfinite(margin) and 0.0 <= margin < 1.0):
             raise ConfigError(f"safe-bo margin must lie in [0, 1), got {self.options['margin']!r}")
+        from ..analysis import STABILITY_MAPS
+
+        maps = self.options["stability_maps"]
+        if maps not in STABILITY_MAPS:
+            raise ConfigError(
+                f"safe-bo stability_maps must be one of {', '.join(STABILITY_MAPS)}, got {maps!r}"
+            )
         n_init = self.options["n_init"]
         if n_init is not None and (isinstance(n_init, bool) or not isinstance(n_init, int) or n_init < 1):
             raise ConfigError(f"safe-bo n_init must be a positive integer or null, got {n_init!r}")
@@ -283,11 +310,12 @@ class SafeBOTuner(Tuner):
         from ..controllers import GAIN_FIELDS
 
         self._margin = margin
+        self._maps = str(maps)
         self._free = np.array([GAIN_FIELDS.index(n) for n in space.names], dtype=np.int64)
         self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
         self._context: dict[str, Any] = {}
         self._engine = SafeBayesTuner(
-            space.names, space.lower, space.upper, self.seed, constraint=self._certified,
+            space.names, space.lower, space.upper, self.seed, constraint=self.certify,
             budget=horizon, n_init=n_init, n_candidates=n_cand,
         )
 
@@ -299,12 +327,29 @@ class SafeBOTuner(Tuner):
                        e_domain=config.e_domain, de_domain=config.de_domain)
         self._context = ctx
 
-    def _certified(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+    def certify(self, x: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """The safety constraint: which rows of free parameters may be run.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n, d)
+            Free parameters in :attr:`space` order (parameter units).
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+            True where the linearized one-period maps selected by ``stability_maps``
+            (both the simulator's and the exact ZOH map by default) have spectral
+            radius below ``1 - margin`` at the bound plant, set point and time grid.
+        """
         from ..analysis import is_stable_batch
 
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         gains = np.repeat(self._base[None, :], x.shape[0], axis=0)
         gains[:, self._free] = x
-        return np.asarray(is_stable_batch(self.space.controller, gains, margin=self._margin, **self._context))
+        return np.asarray(is_stable_batch(
+            self.space.controller, gains, margin=self._margin, maps=self._maps, **self._context,
+        ))
 
     @property
     def rejected(self) -> int:

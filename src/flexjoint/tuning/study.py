@@ -269,8 +269,11 @@ class StudyResult:
         Finite, penalized value the tuner was told.
     diverged : ndarray of bool, shape (N,)
     stable : ndarray of bool, shape (N,) or None
-        Whether the analysis finds the sampled-data loop stable (spectral radius < 1);
-        ``None`` if the analysis was not available.
+        Whether the analysis finds the linearized sampled-data loop stable both in the
+        simulator (its own one-period map) and under the exact zero-order hold (the
+        machine's loop): the larger spectral radius is below 1
+        (:func:`flexjoint.analysis.is_stable_batch`); ``None`` if the analysis was not
+        available.
     seeds : ndarray of int64, shape (N,)
         First disturbance seed of every episode.
     wall_time, sim_time, tuner_time : ndarray, shape (N,)
@@ -474,7 +477,7 @@ class StudyResult:
 def _stability(
     space: SearchSpace, gains: NDArray[np.float64], cfg: SimConfig, plant: PlantParams, ref: Reference
 ) -> NDArray[np.bool_] | None:
-    """``is_stable_batch`` of the analysis module, or ``None`` if it is not installed."""
+    """``is_stable_batch`` of the analysis module (both maps), or ``None`` if it is not installed."""
     if gains.shape[0] == 0:
         return np.zeros(0, dtype=np.bool_)
     try:
@@ -485,7 +488,7 @@ def _stability(
     return np.asarray(
         is_stable_batch(
             space.controller, gains, plant=plant, set_point=set_point, method=cfg.discretization,
-            control_period=cfg.control_period, dt=cfg.dt, e_domain=cfg.e_domain,
+            maps="both", control_period=cfg.control_period, dt=cfg.dt, e_domain=cfg.e_domain,
             de_domain=cfg.de_domain,
         ),
         dtype=np.bool_,
