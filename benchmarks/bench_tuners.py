@@ -1,21 +1,26 @@
-"""Tuner comparison (issue 5): flexjoint's ``safe-bo`` against the paper's GP-UCB and others.
+"""Tuner comparison: flexjoint's ``safe-bo`` against the paper's GP-UCB and others.
 
-Problems (150 episodes per study, study seeds 0 … N-1):
+Problems (150 episodes per study, repeats included, study seeds 0 … N-1):
 
 * ``pd-pd``  — stage 1, the 4 cascaded-PD gains in the paper's box;
 * ``flr``    — stage 2, the 8 FLR bounds of ``fuzzy-fuzzy`` with the *published* stage-1
   gains fixed (so the regulators have something to improve);
 
-each without disturbance and with the paper's uniform ±10 rad/s² disturbance.
+each without disturbance (``none``), with the paper's uniform ±10 rad/s² disturbance and
+fresh seeds per episode (``uniform``, the paper's setting and the default), and with the
+same disturbance under common random numbers (``uniform-crn``: ``noise="common"``, every
+episode sees the same realization).
 
-Reported per tuner: best cost after 25 / 50 / 150 episodes (median and range over seeds),
-episodes run with gains the analysis finds unstable (or that diverged), and tuner
-overhead per study. The yardstick is the box optimum found by SciPy's differential
-evolution with a large budget (vectorized over the batch kernel, several restarts).
-
-With disturbance a study's "best" is a single noisy episode, so the score is the mean
-cost of its best parameters over 20 fixed evaluation seeds, and the DE yardstick
-minimizes that same 20-seed mean (common random numbers).
+Every study is scored by its **recommendation** (``StudyResult.best_params``: the best
+estimated mean; for tuners without a noise model, the best episode): its cost without
+disturbance, or, with disturbance, its mean cost over 20 fresh evaluation seeds (not used
+by any study). The yardstick is the box optimum of that same score found by SciPy's
+differential evolution with a large budget (vectorized over the batch kernel, several
+restarts). Also reported: best single episode after 25 / 50 / 150 episodes (median and
+range over seeds; with disturbance a selection-biased noisy number), episodes run with
+gains the analysis finds unstable on either sampled-data map (or that diverged), and tuner
+overhead per study: wall time (``StudyResult.tuner_time_s``) and CPU time (the study's
+process CPU time minus its simulation time), which a loaded machine inflates far less.
 
 Run::
 
@@ -42,6 +47,8 @@ from flexjoint.tuning import Study, default_space, flr_space
 
 OUT = Path(__file__).resolve().parent / "results"
 EVAL_SEEDS = np.arange(10_000, 10_020)
+#: Disturbance settings: (disturbance kind, study noise mode).
+SETTINGS = {"none": ("none", "fresh"), "uniform": ("uniform", "fresh"), "uniform-crn": ("uniform", "common")}
 
 
 def space_for(problem: str):
@@ -79,17 +86,35 @@ def de_reference(space, dist: str, restarts: int, maxiter: int) -> dict:
     return best
 
 
-def run_study(space, tuner: str, seed: int, dist: str, budget: int) -> dict:
-    with Study(None, space, tuner=tuner, seed=seed, budget=budget, disturbance=dist) as st:
+def tuner_spec(label: str) -> tuple[str, dict]:
+    """``NAME`` or ``NAME:key=value+key=value`` (a registered tuner with options)."""
+    name, _, opts = label.partition(":")
+    options = {}
+    for item in filter(None, opts.split("+")):
+        key, _, raw = item.partition("=")
+        options[key] = json.loads(raw)
+    return name, options
+
+
+def run_study(space, tuner: str, seed: int, setting: str, budget: int) -> dict:
+    """One study; its recommendation scored on the evaluation seeds (``final``)."""
+    dist, noise = SETTINGS[setting]
+    name, options = tuner_spec(tuner)
+    cpu0 = time.process_time()
+    with Study(None, space, tuner=name, seed=seed, budget=budget, disturbance=dist, noise=noise,
+               tuner_options=options) as st:
         res = st.run(progress=False)
+    cpu = time.process_time() - cpu0
     bsf = np.asarray(res.best_so_far, dtype=float)
-    final = float(res.best_cost)
-    if dist != "none" and res.best_params is not None:
-        row = np.array([[res.best_params[n] for n in space.names]])
-        final = float(mean_cost(space, row, dist)[0])
+    rows = [res.best_params, res.best_episode_params]
+    scores = [float(mean_cost(space, np.array([[p[n] for n in space.names]]), dist)[0]) if p else 1e4
+              for p in rows]
     return {
-        "seed": seed, "best_so_far": bsf.tolist(), "final": final,
+        "seed": seed, "best_so_far": bsf.tolist(), "final": scores[0], "best_episode_final": scores[1],
+        "estimate": res.best_cost_estimate if np.isfinite(res.best_cost_estimate) else None,
+        "stderr": res.best_cost_stderr, "source": res.recommendation.source if res.recommendation else None,
         "unstable": int(res.unstable_episodes), "tuner_s": float(res.tuner_time_s),
+        "tuner_cpu_s": max(cpu - float(res.sim_time_s), 0.0),
         "sim_s": float(res.sim_time_s), "best_params": res.best_params,
     }
 
@@ -105,8 +130,17 @@ def summarize(runs: list[dict], ref: float, checkpoints=(25, 50, 150)) -> dict:
     out["gap_median_pct"] = float((np.median(finals) / ref - 1) * 100)
     out["gap_worst_pct"] = float((np.max(finals) / ref - 1) * 100)
     out["unstable_total"] = int(sum(r["unstable"] for r in runs))
+    if all("best_episode_final" in r for r in runs):
+        ep = np.array([r["best_episode_final"] for r in runs])
+        out["best_episode_gap_median_pct"] = float((np.median(ep) / ref - 1) * 100)
+    est = [(r["estimate"], r["final"]) for r in runs if r.get("estimate") is not None]
+    if est:
+        out["estimate_minus_score_median_pct"] = float(np.median([(e / f - 1) * 100 for e, f in est]))
     out["tuner_s_median"] = float(np.median([r["tuner_s"] for r in runs]))
     out["tuner_s_max"] = float(np.max([r["tuner_s"] for r in runs]))
+    if all("tuner_cpu_s" in r for r in runs):
+        out["tuner_cpu_s_median"] = float(np.median([r["tuner_cpu_s"] for r in runs]))
+        out["tuner_cpu_s_max"] = float(np.max([r["tuner_cpu_s"] for r in runs]))
     return out
 
 
@@ -114,15 +148,20 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--paper-seeds", type=int, default=None, help="seeds for the (slow) paper tuner")
-    ap.add_argument("--tuners", default="safe-bo,paper,tpe,cmaes,random")
+    ap.add_argument("--tuners", default="safe-bo,paper,tpe,cmaes,random",
+                    help="comma-separated tuners, each NAME or NAME:key=value+key=value (options)")
     ap.add_argument("--problems", default="pd-pd,flr")
-    ap.add_argument("--disturbances", default="none,uniform")
+    ap.add_argument("--disturbances", default="none,uniform",
+                    help=f"comma-separated settings among {', '.join(SETTINGS)}")
     ap.add_argument("--budget", type=int, default=150)
     ap.add_argument("--only-seeds", default=None, metavar="LIST",
                     help="run just these study seeds (comma-separated), e.g. to split one "
                          "problem over two processes with separate --output and --merge")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--output", default=str(OUT))
+    ap.add_argument("--reference", default=None, metavar="JSON",
+                    help="take the DE references from this tuners.json instead of computing them "
+                         "(e.g. benchmarks/results/tuners.json, to rerun a few studies elsewhere)")
     ap.add_argument("--merge", action="append", default=[], metavar="JSON",
                     help="also take the studies of another run's tuners.json: the union per "
                          "problem, tuner and seed (then only report)")
@@ -133,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "tuners.json"
     data = json.loads(path.read_text()) if path.exists() and not args.quick else {}
+    if args.reference:
+        for key, entry in json.loads(Path(args.reference).read_text()).items():
+            if "de" in entry:
+                data.setdefault(key, {"runs": {}}).setdefault("de", entry["de"])
     if args.merge:
         for other in args.merge:
             for key, entry in json.loads(Path(other).read_text()).items():
@@ -144,10 +187,16 @@ def main(argv: list[str] | None = None) -> int:
         plot(data, out / "tuners_curves.png")
         return 0
     for problem in args.problems.split(","):
-        for dist in args.disturbances.split(","):
-            key = f"{problem}/{dist}"
+        for setting in args.disturbances.split(","):
+            if setting not in SETTINGS:
+                raise SystemExit(f"unknown setting {setting!r}; choose among {', '.join(SETTINGS)}")
+            dist = SETTINGS[setting][0]
+            key = f"{problem}/{setting}"
             space = space_for(problem)
             entry = data.setdefault(key, {"runs": {}})
+            same = data.get(f"{problem}/{dist}", {}).get("de")  # CRN rows share the score, hence the yardstick
+            if "de" not in entry and same is not None:
+                entry["de"] = same
             if "de" not in entry:
                 restarts, maxiter = (1, 40) if args.quick else ((3, 400) if dist == "none" else (2, 150))
                 entry["de"] = de_reference(space, dist, restarts, maxiter)
@@ -162,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
                 for seed in wanted:
                     if seed in have:
                         continue
-                    runs.append(run_study(space, tuner, seed, dist, args.budget))
+                    runs.append(run_study(space, tuner, seed, setting, args.budget))
                     r = runs[-1]
                     print(f"{key} {tuner:8s} seed {seed}: final {r['final']:.5g} "
                           f"({(r['final'] / ref - 1) * 100:+.2f} %), unstable {r['unstable']}, "
@@ -191,40 +240,76 @@ def merge_entry(data: dict, key: str, entry: dict) -> None:
 
 
 def print_table(data: dict) -> None:
-    print("\n| problem | tuner | seeds | median best@25 | @50 | @150 | gap to DE: median | worst "
-          "| unstable episodes run (sum over seeds) | tuner s/study (median) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| problem | tuner | seeds | median best episode @25 | @50 | @150 | score: median | worst "
+          "| gap to DE: median | worst | unstable episodes run (sum over seeds) | tuner s/study (median, max) "
+          "| tuner CPU s/study (median, max) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for key, entry in data.items():
         ref = entry["de"]["cost"]
-        print(f"| {key} | de (reference, {entry['de']['wall_s']:.0f} s) | — | — | — | {ref:.4g} | 0 | 0 | — | — |")
+        print(f"| {key} | de (reference, {entry['de']['wall_s']:.0f} s) | — | — | — | — | {ref:.4g} | — | 0 | 0 "
+              "| — | — | — |")
         for tuner, s in entry.get("summary", {}).items():
             print(f"| {key} | {tuner} | {s['n_seeds']} | {s['best@25'][0]:.4g} | {s['best@50'][0]:.4g} | "
-                  f"{s['best@150'][0]:.4g} | {s['gap_median_pct']:+.2f} % | {s['gap_worst_pct']:+.2f} % | "
-                  f"{s['unstable_total']} | {s['tuner_s_median']:.2f} |")
+                  f"{s['best@150'][0]:.4g} | {s['final_median']:.4g} | {s['final_worst']:.4g} | "
+                  f"{s['gap_median_pct']:+.2f} % | {s['gap_worst_pct']:+.2f} % | "
+                  f"{s['unstable_total']} | {s['tuner_s_median']:.2f}, {s['tuner_s_max']:.2f} | "
+                  + (f"{s['tuner_cpu_s_median']:.2f}, {s['tuner_cpu_s_max']:.2f} |" if "tuner_cpu_s_median" in s
+                     else "— |"))
 
 
 def plot(data: dict, path: Path) -> None:
+    """Best single episode so far (median and range over seeds) per problem and setting.
+
+    Rows are problems, columns disturbance settings; with disturbance the dots at the right
+    are the scores (the recommendation's mean over the evaluation seeds: median, range).
+    One colour per tuner throughout.
+    """
     from flexjoint.plots import pyplot
 
     plt = pyplot()
     keys = [k for k in data if data[k].get("runs")]
-    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6), squeeze=False)
-    for ax, key in zip(axes[0], keys, strict=True):
-        entry = data[key]
-        for i, (tuner, runs) in enumerate(entry["runs"].items()):
-            a = np.array([r["best_so_far"] for r in runs], dtype=float)
-            ep = np.arange(1, a.shape[1] + 1)
-            ax.plot(ep, np.median(a, axis=0), color=f"C{i}", label=f"{tuner} ({a.shape[0]})")
-            ax.fill_between(ep, a.min(axis=0), a.max(axis=0), color=f"C{i}", alpha=0.15)
-        ax.axhline(entry["de"]["cost"], color="k", ls=":", label="DE optimum")
-        ax.set_yscale("log")
-        ax.set_title(key + (" (best observed, noisy)" if key.endswith("uniform") else ""), fontsize="small")
-        ax.set_xlabel("episode")
-        ax.set_ylabel("best cost so far J (rad)")
-        ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize="x-small")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    problems = list(dict.fromkeys(k.split("/")[0] for k in keys))
+    settings = list(dict.fromkeys(k.split("/")[1] for k in keys))
+    tuners = list(dict.fromkeys(t for k in keys for t in data[k]["runs"]))
+    colour = {t: f"C{i}" for i, t in enumerate(tuners)}
+    fig, axes = plt.subplots(len(problems), len(settings), figsize=(4.6 * len(settings), 3.5 * len(problems)),
+                             squeeze=False)
+    for r, problem in enumerate(problems):
+        for c, setting in enumerate(settings):
+            ax = axes[r][c]
+            entry = data.get(f"{problem}/{setting}")
+            if not entry or not entry.get("runs"):
+                ax.set_visible(False)
+                continue
+            ref = entry["de"]["cost"]
+            lows, tops = [ref], [1.25 * ref]
+            for k, (tuner, runs) in enumerate(entry["runs"].items()):
+                a = np.array([run["best_so_far"] for run in runs], dtype=float)
+                ep = np.arange(1, a.shape[1] + 1)
+                ax.plot(ep, np.median(a, axis=0), color=colour[tuner], label=f"{tuner} ({a.shape[0]})")
+                ax.fill_between(ep, a.min(axis=0), a.max(axis=0), color=colour[tuner], alpha=0.12)
+                lows.append(float(np.min(a[np.isfinite(a)])))
+                tops.append(float(np.median(a[:, min(10, a.shape[1] - 1)])))
+                if setting != "none":  # the score of the recommendation
+                    f = np.array([run["final"] for run in runs])
+                    med = float(np.median(f))
+                    ax.errorbar([ep[-1] * (1.03 + 0.025 * k)], [med], yerr=[[med - f.min()], [f.max() - med]],
+                                color=colour[tuner], marker="o", ms=4, capsize=2, lw=1)
+            ax.axhline(ref, color="k", ls=":", label="DE optimum of the score")
+            ax.set_yscale("log")
+            ax.set_ylim(0.97 * min(lows), min(2.5 * ref, max(tops)))
+            ax.set_title(f"{problem}, {setting}" + ("" if setting == "none" else
+                         " (curves: best noisy episode; dots: score)"), fontsize="small")
+            ax.set_xlabel("episode")
+            ax.set_ylabel("J (rad)")
+            ax.grid(alpha=0.3, which="both")
+    handles = {}
+    for ax in axes.ravel():
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab.split(" (")[0], h)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=len(handles), fontsize="small")
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.savefig(path, dpi=110)
     print(f"wrote {path}")
 
 

@@ -96,8 +96,42 @@ def test_single_pd_on_the_exact_zoh_map(quick_run: Path) -> None:
     report = (quick_run / "report.md").read_text()
     assert "**The single PD on the machine.**" in report
     assert "flexjoint on the exact ZOH map (exact integrator)" in report
-    assert f"{row['spectral_radius_zoh']:.4f}" in report
+    assert f"{row['spectral_radius_zoh']:.6f}" in report
     # stability verdicts use both maps
     st = res["stability"]["published"]["pd-pd"]
     assert st["locally_stable"] == (st["spectral_radius_zoh"] < 1 and st["spectral_radius_euler"] < 1)
     assert "locally stable (both maps)" in report
+
+
+def test_every_fuzzy_set_against_its_own_pd(quick_run: Path) -> None:
+    import numpy as np
+
+    from flexjoint import simulate_batch
+
+    res = json.loads((quick_run / "results.json").read_text())
+    seeds = np.array(res["options"]["eval_seeds"])
+    report = (quick_run / "report.md").read_text()
+    assert "**Does each fuzzy set beat its own PD?**" in report
+    for key in ("published", "paper_protocol", "flexjoint"):
+        pd = ControllerSpec.from_mapping("pd-pd", res["tuned_values"][key]["pd-pd"])
+        j_pd = simulate_batch(pd, seeds=seeds, disturbance="uniform").cost
+        for name in ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy"):
+            c = res["fuzzy_vs_pd"][key][name]
+            spec = ControllerSpec.from_mapping(name, res["tuned_values"][key][name])
+            d = simulate_batch(spec, seeds=seeds, disturbance="uniform").cost - j_pd  # paired, common seeds
+            assert c["mean_difference"] == pytest.approx(d.mean(), rel=1e-12)
+            assert c["stderr"] == pytest.approx(d.std(ddof=1) / np.sqrt(d.size), rel=1e-12)
+            expect = ("beats" if d.mean() < -2 * c["stderr"] else "worse" if d.mean() > 2 * c["stderr"]
+                      else "no detectable difference")
+            assert c["verdict"] == expect
+            assert (c["verdict"] == "beats") == (not c["why"])  # every non-win is explained
+            from flexjoint.report import PAPER_NAMES, TITLES
+
+            line = f"- {TITLES[key]}, {PAPER_NAMES[name]}: " + ("beats its PD" if expect == "beats" else expect)
+            assert line in report
+    # the reproduced studies use the recommendation: the tuned values are the studies' best_params
+    from flexjoint.tuning import load_study
+
+    stage2 = load_study(quick_run / "studies" / "safe-bo" / "stage2_fuzzy-fuzzy.sqlite")
+    flat = ControllerSpec.from_mapping("fuzzy-fuzzy", res["tuned_values"]["flexjoint"]["fuzzy-fuzzy"]).flat()
+    assert {k: flat[k] for k in stage2.best_params} == stage2.best_params

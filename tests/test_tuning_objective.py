@@ -93,3 +93,15 @@ def test_doc_tuner_overhead_ratios():
     doc = " ".join((root / "docs" / "tuning.md").read_text(encoding="utf-8").split())
     assert (f"at about 1/{paper / rows['tpe']['tuner_time_s']:.0f} and 1/{paper / rows['cmaes']['tuner_time_s']:.0f} "
             "of the paper tuner's overhead") in doc
+
+
+def test_doc_episode_cost_spread_under_the_uniform_disturbance():
+    # docs/tuning.md sizes the noise every tuner faces under the paper's disturbance
+    from pathlib import Path
+
+    doc = " ".join((Path(__file__).resolve().parents[1] / "docs" / "tuning.md").read_text(encoding="utf-8").split())
+    cv = {}
+    for name in ("pd-pd", "fuzzy-fuzzy"):
+        c = simulate_batch(paper_preset(name), seeds=np.arange(100), disturbance="uniform").cost
+        cv[name] = 100 * c.std(ddof=1) / c.mean()
+    assert f"{cv['pd-pd']:.1f} % of the mean for pd-pd and {cv['fuzzy-fuzzy']:.1f} % for fuzzy-fuzzy" in doc

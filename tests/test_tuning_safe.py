@@ -210,3 +210,115 @@ def test_cli_single_pd_on_the_exact_map(tmp_path, capsys):
     g = np.zeros((1, 14))
     g[0, 12:14] = kp, kd
     assert spectral_radius_batch("single-pd", g, method="zoh")[0] < 1 < spectral_radius_batch("single-pd", g)[0]
+
+
+# --------------------------------------------------------------------------- noise-aware search
+
+
+def _noisy_run(budget: int, seed: int = 0, path=None, space=SPACE, **kw):
+    with Study(path, space, tuner="safe-bo", seed=seed, budget=budget, disturbance="uniform", **kw) as st:
+        return st.run(progress=False)
+
+
+@pytest.mark.parametrize(("disturbance", "noise", "option", "expect"), [
+    ("uniform", "fresh", "auto", True), ("uniform", "common", "auto", False), ("none", "fresh", "auto", False),
+    ("step", "fresh", "auto", False), ("none", "fresh", "on", True), ("uniform", "fresh", "off", False),
+])
+def test_noise_aware_search_follows_the_objective(disturbance, noise, option, expect):
+    st = Study(None, SPACE, tuner="safe-bo", budget=1, disturbance=disturbance, noise=noise,
+               tuner_options={"noise": option})
+    with st:
+        tuner = make_tuner("safe-bo", SPACE, 0, 1, st.tuner_options)
+        tuner.bind(plant=None, config=None, noisy=st.objective.disturbance.is_random and st.noise == "fresh")
+        assert tuner.noisy is expect
+
+
+def test_noisy_study_recommends_its_best_estimated_mean(tmp_path, capsys):
+    import json
+
+    path = tmp_path / "n.sqlite"
+    res = _noisy_run(40, path=path)
+    assert res.unstable_episodes == 0
+    rec = res.recommendation
+    assert rec is not None and rec.source == "tuner" and rec.estimate_source == "model"
+    assert rec.params in [dict(p) for p in res.params]  # one of the evaluated parameter sets, exactly
+    assert rec.cost_stderr is not None and 0 < rec.cost_stderr < 0.1 * rec.cost_estimate
+    # the recommendation is the tuner's: replaying the history into a fresh tuner agrees
+    from flexjoint.tuning.objective import tuner_seed
+
+    tuner = make_tuner("safe-bo", SPACE, tuner_seed(0), 40)
+    tuner.bind(noisy=True)
+    for p, c in zip(res.params, res.objective, strict=True):
+        tuner.tell(p, c)
+    assert tuner.recommend() == rec.params
+    est, se = tuner.recommendation_estimate()
+    assert (est, se) == (rec.cost_estimate, rec.cost_stderr)
+    # best_cost stays the best single episode; best_params is the recommendation
+    assert res.best_cost == float(np.min(res.cost)) and res.best_params == rec.full
+    # read back from the file without the tuner: the same recommendation and estimate
+    from flexjoint.tuning import load_study
+
+    back = load_study(path)
+    assert back.recommendation == rec
+    # flexjoint tune --json reports it (the study resumes: nothing is rerun)
+    assert main(["tune", "--controller", "pd-pd", "--disturbance", "uniform", "--study", str(path),
+                 "--budget", "40", "--no-progress", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["best_params"] == rec.full and out["best_cost"] == res.best_cost
+    assert out["best_cost_estimate"] == rec.cost_estimate and out["best_cost_stderr"] == rec.cost_stderr
+    assert out["best_cost_estimate_source"] == "model" and out["recommendation_source"] == "tuner"
+    assert out["recommended_episodes"] == list(rec.episodes)
+
+
+def test_noisy_resume_and_extension_equal_uninterrupted(tmp_path):
+    path = tmp_path / "r.sqlite"
+    _noisy_run(24, path=path)
+    resumed = _noisy_run(34, path=path)
+    whole = _noisy_run(34)
+    np.testing.assert_array_equal(resumed.gains(), whole.gains())
+    np.testing.assert_array_equal(resumed.cost, whole.cost)
+    assert resumed.recommendation == whole.recommendation
+
+
+def test_noisy_search_is_as_safe():
+    res = _noisy_run(16, seed=2, space=edge_space())
+    assert res.unstable_episodes == 0
+    for prm in res.params:
+        euler, zoh = independent_maps(prm)
+        assert euler < 0.95 and zoh < 0.95
+
+
+def test_noisy_search_reevaluates_within_the_budget():
+    # the knowledge gradient re-evaluates promising parameter sets; every episode counts
+    tuner_opts = {"intensify": 10}
+    res = _noisy_run(30, seed=1, tuner_options=tuner_opts)
+    assert res.episodes == 30
+    distinct = {tuple(p.values()) for p in res.params}
+    assert len(distinct) < 30
+    rec = res.recommendation
+    assert rec.n_samples >= 2 and rec.episodes_stderr is not None  # intensified: its own episodes too
+    costs = [c for i in rec.episodes for c in res.repeat_costs[i]]
+    assert rec.episodes_mean == pytest.approx(np.mean(costs))
+    assert rec.episodes_stderr == pytest.approx(np.std(costs, ddof=1) / np.sqrt(len(costs)))
+
+
+def test_study_estimate_from_repeats_without_a_model():
+    # a tuner without a recommendation: the best episode; its estimate is the mean of its repeats
+    with Study(None, SPACE, tuner="random", seed=3, budget=6, disturbance="uniform", repeats=3) as st:
+        res = st.run(progress=False)
+    rec = res.recommendation
+    i = res.best_index
+    assert rec.source == "best episode" and rec.estimate_source == "episodes" and rec.episodes == (i,)
+    c = np.array(res.repeat_costs[i])
+    assert rec.cost_estimate == pytest.approx(c.mean()) and rec.cost_estimate == pytest.approx(res.cost[i])
+    assert rec.cost_stderr == pytest.approx(c.std(ddof=1) / np.sqrt(3))
+    # common random numbers, one repeat: a single realization, no standard error
+    with Study(None, SPACE, tuner="random", seed=3, budget=4, disturbance="uniform", noise="common") as st:
+        one = st.run(progress=False)
+    assert one.best_cost_stderr is None and one.to_dict()["best_cost_stderr"] is None
+
+
+@pytest.mark.parametrize("options", [{"noise": "maybe"}, {"incumbents": 0}, {"intensify": -1}, {"intensify": 1.5}])
+def test_bad_noise_options(options):
+    with pytest.raises(ConfigError):
+        make_tuner("safe-bo", SPACE, 0, 10, options)

@@ -52,7 +52,13 @@ def test_result_fields_and_strict_json():
     assert r.stable is not None
     assert r.unstable_episodes == int((r.diverged | ~r.stable).sum()) >= int(r.diverged.sum())
     assert r.wall_time_s >= r.sim_time_s + r.tuner_time_s - 1e-9
-    assert "best cost J" in r.summary()
+    assert "best single episode J" in r.summary() and "recommended (best episode)" in r.summary()
+    # a tuner without a recommendation: the study recommends the best episode
+    rec = r.recommendation
+    assert rec is not None and rec.source == "best episode" and rec.episodes == (r.best_index,)
+    assert r.best_cost_estimate == r.best_cost and r.best_cost_stderr == 0.0  # deterministic objective
+    assert d["best_cost_estimate"] == r.best_cost and d["best_cost_stderr"] == 0.0
+    assert d["best_episode_params"] == r.best_params and d["recommendation_source"] == "best episode"
 
 
 def test_unstable_count_uses_the_spectral_radius():

@@ -181,6 +181,7 @@ def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int]) -> dict[str, d
             "cost_step": step.cost,
             "cost_sine": sine.cost,
             "cost_step_uniform_mean": float(noisy.cost.mean()),
+            "cost_step_uniform": [float(c) for c in noisy.cost],
             "cost_step_uniform_std": float(finite.std()) if finite.size else math.nan,
             "cost_sine_uniform_mean": float(noisy_sine.cost.mean()),
             "cost_sine_uniform_std": float(finite_sine.std()) if finite_sine.size else math.nan,
@@ -459,6 +460,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "studies": {t: _study_summary(r) for t, r in protocol.items()},
         "evaluation": evaluation,
         "stability": stability,
+        "fuzzy_vs_pd": _fuzzy_vs_pd(evaluation, specs, protocol, opts),
         "single_pd": single_info,
         "single_pd_exact": {
             **{k: v for k, v in single_exact.items() if k != "spec"},
@@ -489,6 +491,8 @@ def _stage_summary(st: Any) -> dict[str, Any]:
         "controller": st.controller,
         "best_cost": st.best_cost,
         "best_params": st.best_params,
+        "best_cost_estimate": st.best_cost_estimate,
+        "best_cost_stderr": st.best_cost_stderr,
         "episodes": st.episodes,
         "unstable_episodes": st.unstable_episodes,
         "wall_time_s": st.wall_time_s,
@@ -507,6 +511,103 @@ def _study_summary(res: Any) -> dict[str, Any]:
         "skipped": dict(res.skipped),
         "stages": {name: _stage_summary(st) for name, st in res.studies.items()},
     }
+
+
+#: Fuzzy variants compared with the pd-pd of their own parameter set.
+FUZZY_VARIANTS: tuple[str, ...] = ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy")
+#: Study of the protocol that tuned each fuzzy variant's bounds.
+_FUZZY_STUDY = {"fuzzy-fuzzy": "stage2", "fuzzy-pd": "fuzzy-pd", "pd-fuzzy": "pd-fuzzy"}
+#: A fuzzy set beats its PD when the mean paired difference is below this many standard errors.
+BEATS_SE = 2.0
+
+
+def _largest_adjustment(spec: ControllerSpec) -> float:
+    """Largest |FLR bound| relative to the gain it adjusts (0 if the controller uses no FLR)."""
+    from .controllers import USES_FLR
+
+    use1, use2 = USES_FLR[spec.name]
+    rel = [0.0]
+    for use, flr, kp, kd in ((use1, spec.flr1, spec.kp1, spec.kd1), (use2, spec.flr2, spec.kp2, spec.kd2)):
+        if use and flr is not None:
+            for pair, gain in ((flr.kp, kp), (flr.kd, kd)):
+                rel.append(max(abs(pair[0]), abs(pair[1])) / max(abs(float(gain or 0.0)), 1e-12))
+    return max(rel)
+
+
+def _fuzzy_vs_pd(
+    evaluation: dict[str, dict[str, Any]], specs: dict[str, dict[str, ControllerSpec]],
+    protocol: dict[str, Any], opts: ReproduceOptions,
+) -> dict[str, dict[str, Any]]:
+    """Each fuzzy variant against the pd-pd of its own parameter set, on the common seeds.
+
+    The comparison is paired (common random numbers): ``d_s = J_fuzzy(s) - J_pd(s)`` for
+    every evaluation seed ``s``; its mean and standard error ``sd(d)/sqrt(n)``. The fuzzy
+    set *beats* its PD when the mean is below ``-BEATS_SE`` standard errors. When it does
+    not, the reasons found in the numbers are listed.
+    """
+    from .tuning import DEFAULT_TUNER
+
+    tuner_of = {"paper_protocol": "paper", "flexjoint": DEFAULT_TUNER}
+    out: dict[str, dict[str, Any]] = {}
+    for key, group in evaluation.items():
+        pd = np.array(group["pd-pd"]["cost_step_uniform"])
+        out[key] = {}
+        for name in FUZZY_VARIANTS:
+            fz = np.array(group[name]["cost_step_uniform"])
+            ok = np.isfinite(fz) & np.isfinite(pd)
+            d = fz[ok] - pd[ok]
+            mean = float(d.mean()) if d.size else math.nan
+            se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size >= 2 else math.nan
+            if not (math.isfinite(mean) and math.isfinite(se)):
+                verdict = "undetermined"
+            elif mean < -BEATS_SE * se:
+                verdict = "beats"
+            elif mean > BEATS_SE * se:
+                verdict = "worse"
+            else:
+                verdict = "no detectable difference"
+            why: list[str] = []
+            if verdict != "beats":
+                if int((~ok).sum()):
+                    why.append(f"{int((~ok).sum())} of {ok.size} evaluation episodes diverged")
+                if verdict == "no detectable difference":
+                    why.append(f"the paired difference ({mean:+.4g} rad) is within {BEATS_SE:g} standard errors "
+                               f"({se:.3g} rad) over {d.size} seeds: more evaluation seeds would be needed to "
+                               "tell them apart")
+                nd_f, nd_p = group[name]["cost_step"], group["pd-pd"]["cost_step"]
+                if math.isfinite(nd_f) and math.isfinite(nd_p):
+                    if nd_f < nd_p:
+                        why.append(f"without disturbance it does beat its PD (J {nd_f:.4g} vs {nd_p:.4g} rad): its "
+                                   "advantage does not survive the disturbance")
+                    else:
+                        why.append(f"it is not better without disturbance either (J {nd_f:.4g} vs {nd_p:.4g} rad)")
+                adj = _largest_adjustment(specs[key][name])
+                if adj < 0.05:
+                    why.append(f"its bounds are nearly neutral (largest adjustment {100 * adj:.2g} % of its gain), "
+                               "so it acts almost like the PD")
+                tuner = tuner_of.get(key)
+                run_of = protocol.get(tuner) if tuner is not None else None
+                st = None if run_of is None else run_of.studies.get(_FUZZY_STUDY[name])
+                if st is not None:
+                    rec = st.recommendation
+                    if rec is not None and rec.source == "best episode" and opts.tuning_disturbance != "none":
+                        why.append(f"its bounds are the best single noisy episode of a {st.episodes}-episode study "
+                                   f"(tuner '{tuner}' keeps the luckiest episode), not the best estimated mean")
+                    elif rec is not None and rec.cost_stderr is not None:
+                        why.append(f"the tuning study's own estimate for these bounds is {rec.cost_estimate:.4g} "
+                                   f"± {rec.cost_stderr:.2g} rad after {st.episodes} episodes")
+                if key == "published":
+                    why.append("these are the paper's published bounds, evaluated as published")
+                if opts.quick:
+                    why.append(f"quick mode: only {opts.stage_budget} tuning episodes per stage")
+            out[key][name] = {
+                "mean_difference": mean, "stderr": se, "seeds": int(d.size), "verdict": verdict,
+                "relative_difference": mean / float(pd[ok].mean()) if d.size else math.nan,
+                "cost_uniform_mean": float(fz.mean()), "pd_cost_uniform_mean": float(pd.mean()),
+                "cost_step": group[name]["cost_step"], "pd_cost_step": group["pd-pd"]["cost_step"],
+                "why": why,
+            }
+    return out
 
 
 def _convergence_figures(run: _Run, protocol: dict[str, Any]) -> dict[str, str]:

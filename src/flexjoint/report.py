@@ -76,6 +76,13 @@ def _img(name: str, alt: str) -> str:
     return f"![{alt}]({name})"
 
 
+def _rho(v: float | None) -> str:
+    """A spectral radius with enough digits to tell it from 1."""
+    if v is None or not math.isfinite(v):
+        return _f(v)
+    return f"{v:.6f}"
+
+
 def _episode(e: dict[str, Any] | None) -> str:
     if not e:
         return "—"
@@ -97,12 +104,12 @@ def _single_pd_machine(add: Any, r: dict[str, Any]) -> None:
         info = sp[s]
         label = TITLES[s] + (" (not tuned: safe-bo refused, column repeats the paper protocol)"
                              if s == "flexjoint" and "single-pd" in not_tuned else "")
-        rows.append([label, info.get("kp"), info.get("kd"), info.get("spectral_radius_euler"),
-                     info.get("spectral_radius_zoh"), _episode(info.get("euler")), _episode(info.get("exact"))])
+        rows.append([label, info.get("kp"), info.get("kd"), _rho(info.get("spectral_radius_euler")),
+                     _rho(info.get("spectral_radius_zoh")), _episode(info.get("euler")), _episode(info.get("exact"))])
     row = ex.get("row")
     if row is not None:
         rows.append(["flexjoint on the exact ZOH map (exact integrator)", row["kp"], row["kd"],
-                     row["spectral_radius_euler"], row["spectral_radius_zoh"], _episode(row["euler"]),
+                     _rho(row["spectral_radius_euler"]), _rho(row["spectral_radius_zoh"]), _episode(row["euler"]),
                      _episode(row["exact"])])
     add("**The single PD on the machine.** The simulator's map (10 Euler steps per control period) and "
         "the exact zero-order-hold map of the continuous plant (the real machine's sampled-data loop) "
@@ -125,7 +132,7 @@ def _single_pd_machine(add: Any, r: dict[str, Any]) -> None:
             + f": tuned with the exact integrator ({st['episodes']} episodes, safe-bo certifying on the exact "
             f"ZOH map with margin {ex['options']['margin']:g}, {st['unstable_episodes']} unstable episodes), "
             f"the single PD kp = {_f(row['kp'])}, kd = {_f(row['kd'])} has ZOH spectral radius "
-            f"{row['spectral_radius_zoh']:.4f} (Euler map: {row['spectral_radius_euler']:.4f}); its "
+            f"{_rho(row['spectral_radius_zoh'])} (Euler map: {_rho(row['spectral_radius_euler'])}); its "
             f"exact-integrator episode gives {_episode(row['exact'])}, its Euler episode "
             f"{_episode(row['euler'])}. Local stability "
             "is not performance: with ρ this close to 1 a small error needs "
@@ -133,6 +140,35 @@ def _single_pd_machine(add: Any, r: dict[str, Any]) -> None:
             "(and grows on the way), so the single PD stays far behind the cascades.\n")
     else:
         add(f"flexjoint did not tune a single PD on the exact ZOH map: {ex.get('reason', 'not run')}.\n")
+
+
+def _fuzzy_vs_pd_section(add: Any, r: dict[str, Any]) -> None:
+    """For every fuzzy set: does it beat its own PD on the common evaluation seeds, and if not, why."""
+    fv = r.get("fuzzy_vs_pd")
+    if not fv:
+        return
+    n = len(r["options"]["eval_seeds"])
+    add(f"**Does each fuzzy set beat its own PD?** Paired on the {n} common evaluation seeds (uniform "
+        "disturbance): the difference J(fuzzy) − J(PD of the same set) per seed, its mean and standard error. "
+        "A set *beats* its PD when the mean difference is below −2 standard errors.\n")
+    rows = []
+    for s in SETS:
+        for name, c in fv.get(s, {}).items():
+            rows.append([TITLES[s], PAPER_NAMES[name], c["cost_uniform_mean"], c["pd_cost_uniform_mean"],
+                         f"{_f(c['mean_difference'])} ± {_f(c['stderr'], 2)}",
+                         f"{100 * c['relative_difference']:+.1f} %" if math.isfinite(c["relative_difference"]) else "—",
+                         c["verdict"]])
+    add(_table(["set", "fuzzy controller", "mean J (fuzzy)", "mean J (its PD)", "difference (rad) ± SE",
+                "relative", "verdict"], rows) + "\n")
+    for s in SETS:
+        for name, c in fv.get(s, {}).items():
+            if c["verdict"] == "beats":
+                add(f"- {TITLES[s]}, {PAPER_NAMES[name]}: beats its PD by {-c['mean_difference']:.3g} rad "
+                    f"({-100 * c['relative_difference']:.1f} %, {-c['mean_difference'] / c['stderr']:.1f} standard "
+                    "errors).")
+            else:
+                add(f"- {TITLES[s]}, {PAPER_NAMES[name]}: {c['verdict']}; why: " + "; ".join(c["why"]) + ".")
+    add("")
 
 
 def write_report(out: Path, r: dict[str, Any]) -> Path:
@@ -184,14 +220,18 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     srows = []
     for tuner, s in r["studies"].items():
         for stage in s.get("skipped", {}):
-            srows.append([tuner, stage + " (not run)", None, 0, 0, None])
+            srows.append([tuner, stage + " (not run)", None, None, 0, 0, None])
         for stage, d in s["stages"].items():
-            srows.append([tuner, stage, d.get("best_cost"), d.get("episodes"), d.get("unstable_episodes"),
-                          d.get("wall_time_s")])
-    add(_table(["tuner", "stage", "best cost J (rad)", "episodes", "unstable episodes", "wall time (s)"],
-               srows) + "\n")
-    add("Best costs during tuning are single noisy episodes when tuning under disturbance; the tables "
-        "below re-evaluate every set without disturbance and on common disturbance seeds.\n")
+            est, se = d.get("best_cost_estimate"), d.get("best_cost_stderr")
+            srows.append([tuner, stage, d.get("best_cost"),
+                          None if est is None else (_f(est) + ("" if se is None else f" ± {_f(se, 2)}")),
+                          d.get("episodes"), d.get("unstable_episodes"), d.get("wall_time_s")])
+    add(_table(["tuner", "stage", "best single episode J (rad)", "recommendation: estimated mean J (rad)",
+                "episodes", "unstable episodes", "wall time (s)"], srows) + "\n")
+    add("Each stage's result is its recommendation, the parameter set with the best estimated mean cost "
+        "(flexjoint's tuner: its model's estimate; the paper's tuner keeps its best episode). Under the tuning "
+        "disturbance the best single episode is a lucky draw, not a measure of the gains; the tables below "
+        "re-evaluate every set without disturbance and on common disturbance seeds.\n")
 
     # ------------------------------------------------------------------ tracking
     for kind, title in (("step", "Step (\"square-wave\") tracking"), ("sine", "Sine tracking")):
@@ -296,6 +336,7 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
             f"({_pct_lower(f_['cost_step_uniform_mean'], p_['cost_step_uniform_mean'])}); peak torque "
             f"{_f(f_['step_peak_torque'])} vs {_f(p_['step_peak_torque'])} N·m.")
     add("")
+    _fuzzy_vs_pd_section(add, r)
     add("Lower cost is bought with larger torque: compare the peak |u| column of the step-metrics table "
         "before reading a lower J as a better controller for a real machine.\n")
     add("## Reproducing\n")

@@ -4,11 +4,13 @@
 * :class:`Objective` — cost ``J`` of an episode (or the mean of ``R``) with a finite
   penalty for divergence; :func:`episode_seeds` — the documented seed rule.
 * :class:`Tuner` and the registry (:func:`make_tuner`, :func:`register_tuner`):
-  ``safe-bo`` (the default: stability-certified GP-EI on log J, :mod:`.safe`),
+  ``safe-bo`` (the default: stability-certified, noise-aware Bayesian optimization on
+  log J, :mod:`.safe`),
   ``paper`` (bayes_opt GP-UCB, κ = 2.576, 5 random points), ``random``, ``tpe`` and
   ``cmaes`` (Optuna, optional), ``de`` (SciPy differential evolution, global reference).
 * :class:`Study` / :func:`run_study` — the loop with SQLite storage, resume, progress,
-  Ctrl-C; :class:`StudyResult`; :func:`load_study`, :func:`export_csv`.
+  Ctrl-C; :class:`StudyResult` with its :class:`Recommendation` (the best estimated mean);
+  :func:`load_study`, :func:`export_csv`.
 * :func:`tune_paper_protocol` — stage 1 → stage 2 and the ablations;
   :func:`tune_protocols` — the same for several tuners in one pool of workers.
 * :func:`convergence_data`, :func:`plot_convergence` — best cost so far vs episode.
@@ -30,7 +32,7 @@ from .objective import (
 from .pipelines import PROTOCOL_STUDIES, ProtocolResult, tune_paper_protocol, tune_protocols
 from .safe import NoCertifiedGainsError, SafeBOTuner
 from .space import DEFAULT_BOUNDS, STAGE1_GAINS, SearchSpace, controller_parameters, default_space, flr_space
-from .study import SCHEMA_VERSION, Study, StudyResult, export_csv, load_study, run_study
+from .study import SCHEMA_VERSION, Recommendation, Study, StudyResult, export_csv, load_study, run_study
 from .tuners import (
     DEFAULT_TUNER,
     TUNERS,
@@ -62,6 +64,7 @@ __all__ = [
     "PaperTuner",
     "ProtocolResult",
     "RandomTuner",
+    "Recommendation",
     "SafeBOTuner",
     "SearchSpace",
     "Study",

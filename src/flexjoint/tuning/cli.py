@@ -3,7 +3,9 @@
 The main CLI (:mod:`flexjoint.cli`) calls :func:`add_tune_arguments` and
 :func:`run_tune`; ``python -m flexjoint.tuning.cli ARGS`` runs the same command
 stand-alone. ``--json`` prints one strict JSON object on standard output with
-``best_cost, best_params, episodes, unstable_episodes, wall_time_s`` (and more keys).
+``best_cost`` (the best single episode), ``best_params`` (the recommendation: the best
+estimated mean), ``best_cost_estimate`` and ``best_cost_stderr`` (its estimated mean cost
+and standard error), ``episodes, unstable_episodes, wall_time_s`` (and more keys).
 ``--export`` CSV has no timing columns (the same bytes for the same command) unless
 ``--export-timing`` is given. Bad input raises :class:`~flexjoint.errors.FlexjointError`
 (exit status 2 in the main CLI), including ``--export`` / ``--gains-out`` paths that are the
@@ -74,7 +76,7 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="add the measured columns wall_time_s, sim_time_s, tuner_time_s to --export "
                         "(these differ from run to run)")
     p.add_argument("--gains-out", type=path_arg, default=None, metavar="FILE.toml",
-                   help="write the best gains in the --gains TOML format")
+                   help="write the recommended gains (best estimated mean) in the --gains TOML format")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 

@@ -145,7 +145,12 @@ class ProtocolResult:
                  f"tuner {self.tuner_time_s:.3g} s" + (" — INTERRUPTED" if self.interrupted else "")]
         for name, res in self.studies.items():
             best = "n/a" if not math.isfinite(res.best_cost) else f"{res.best_cost:.5g} rad"
-            lines.append(f"  {name:<10} {res.controller:<12} {res.episodes:>4} episodes, best J {best}")
+            est = res.best_cost_estimate
+            se = res.best_cost_stderr
+            rec = ("n/a" if not math.isfinite(est) else f"{est:.5g}" + ("" if se is None else f" ± {se:.2g}")
+                   + " rad")
+            lines.append(f"  {name:<10} {res.controller:<12} {res.episodes:>4} episodes, recommended: estimated "
+                         f"mean J {rec}; best single episode J {best}")
         return "\n".join(lines)
 
 

@@ -25,7 +25,26 @@ key), ``params`` (JSON of the free parameters, full float precision), ``cost`` (
 ``diverged`` (0/1), ``seed`` (first repeat's disturbance seed), ``seeds`` and ``costs``
 (JSON lists, one per repeat, ``null`` for a diverged repeat), ``wall_time_s``,
 ``sim_time_s``, ``tuner_time_s``, ``tuner_state`` (JSON snapshot for a fast resume, or
-NULL), ``created`` (UTC ISO 8601).
+NULL), ``created`` (UTC ISO 8601). When the tuner recommends a parameter set
+(:meth:`~flexjoint.tuning.tuners.Tuner.recommend`), ``tuner_state`` is
+``{"recommended": {...}, "estimate": [mean, stderr] or null, "tuner_state": <snapshot or
+null>}`` for the last episode of each step, so a study read back (:func:`load_study`) knows
+the recommendation without the tuner.
+
+The recommendation
+------------------
+:attr:`StudyResult.best_params` is the **recommended** parameter set, the one with the
+best *estimated mean* cost: the tuner's recommendation if it makes one (``safe-bo``:
+the evaluated parameter set with the lowest posterior-mean cost), else the best
+episode. :attr:`StudyResult.best_cost` stays the lowest single episode.
+:attr:`StudyResult.best_cost_estimate` is its estimated mean cost and
+:attr:`StudyResult.best_cost_stderr` the standard error: the tuner's own model estimate
+when it gives one (``safe-bo``'s noise-aware search: the Gaussian process's posterior
+mean of the cost at the recommendation, pooling every episode near it), otherwise the
+average of every episode (all repeats) run with exactly the recommended parameters, with
+standard error ``0`` when the objective is deterministic (no random disturbance), the
+sample standard deviation over ``sqrt(n)`` for ``n >= 2`` distinct disturbance
+realizations, and ``None`` (JSON ``null``) with a single realization.
 
 The file uses SQLite's WAL journal with ``synchronous=NORMAL``: a committed episode
 survives the process being killed; after a power failure the last few episodes may be
@@ -48,6 +67,7 @@ import contextlib
 import csv
 import datetime as _dt
 import errno
+import functools
 import json
 import math
 import os
@@ -85,6 +105,7 @@ from .tuners import DEFAULT_TUNER, Tuner, make_tuner
 
 __all__ = [
     "SCHEMA_VERSION",
+    "Recommendation",
     "Study",
     "StudyResult",
     "export_csv",
@@ -145,6 +166,80 @@ def _dumps(obj: Any) -> str:
 
 def _finite_or_none(v: float) -> float | None:
     return v if math.isfinite(v) else None
+
+
+def _same_params(a: Mapping[str, float], b: Mapping[str, float]) -> bool:
+    return a.keys() == b.keys() and all(float(a[k]) == float(b[k]) for k in a)
+
+
+def _random_costs(config: Mapping[str, Any]) -> bool:
+    """Whether episode costs depend on the disturbance seed (a random disturbance)."""
+    dist = config.get("disturbance")
+    if not isinstance(dist, Mapping):
+        return True  # unknown: do not claim the estimate is exact
+    return Disturbance(**dist).is_random
+
+
+def _estimate(costs: list[float], seeds: list[int], random: bool) -> tuple[float, float | None]:
+    """Mean cost and its standard error from per-repeat samples (see the module notes)."""
+    if not costs:
+        return math.inf, None
+    if not all(math.isfinite(c) for c in costs):
+        return math.inf, None
+    if not random:
+        return float(np.mean(costs)), 0.0
+    distinct: dict[int, float] = {}
+    for c, sd in zip(costs, seeds, strict=True):
+        distinct.setdefault(sd, c)  # the same seed is the same realization
+    vals = np.array(list(distinct.values()))
+    est = float(np.mean(vals))
+    if vals.size < 2:
+        return est, None
+    return est, float(np.std(vals, ddof=1) / math.sqrt(vals.size))
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """The parameter set a study recommends: the one with the best estimated mean cost.
+
+    Attributes
+    ----------
+    params : dict
+        Free parameters.
+    full : dict
+        Free and fixed parameters (gain names).
+    episodes : tuple of int
+        Episodes run with exactly these parameters.
+    cost_estimate : float
+        Estimated mean cost, rad: the tuner's model estimate if it gives one, else
+        :attr:`episodes_mean`. Chosen for being low, the estimate is slightly optimistic;
+        an evaluation on fresh disturbance seeds is unbiased.
+    cost_stderr : float or None
+        Its standard error, rad (``None`` when not estimable).
+    estimate_source : {"model", "episodes"}
+        Where the estimate comes from.
+    episodes_mean : float
+        Average raw cost of the recommendation's own episodes over all repeats, rad
+        (``inf`` if one diverged).
+    episodes_stderr : float or None
+        Its standard error: 0 for a deterministic objective, ``None`` with fewer than two
+        distinct disturbance realizations.
+    n_samples : int
+        Episodes × repeats run with the recommendation.
+    source : {"tuner", "best episode"}
+        Whether the tuner recommended it or it is the best single episode.
+    """
+
+    params: dict[str, float]
+    full: dict[str, float]
+    episodes: tuple[int, ...]
+    cost_estimate: float
+    cost_stderr: float | None
+    estimate_source: str
+    episodes_mean: float
+    episodes_stderr: float | None
+    n_samples: int
+    source: str
 
 
 # ------------------------------------------------------------------------ lock
@@ -284,6 +379,15 @@ class StudyResult:
         Study file.
     config : dict
         Disturbance, reference, simulation settings, penalty, repeats and noise mode.
+    recommended : dict or None
+        The free parameters the tuner recommends (``None``: the tuner makes no
+        recommendation; the best episode is recommended).
+    recommended_estimate : (float, float or None) or None
+        The tuner's model estimate of the recommendation's mean cost and its standard
+        error, rad, if it gives one.
+    repeat_costs, repeat_seeds : tuple of tuple
+        Per episode, the raw cost (rad, ``inf`` if diverged) and disturbance seed of every
+        repeat.
     """
 
     controller: str
@@ -303,6 +407,10 @@ class StudyResult:
     interrupted: bool = False
     path: str | None = None
     config: dict[str, Any] = field(default_factory=dict)
+    recommended: dict[str, float] | None = None
+    recommended_estimate: tuple[float, float | None] | None = None
+    repeat_costs: tuple[tuple[float, ...], ...] = ()
+    repeat_seeds: tuple[tuple[int, ...], ...] = ()
 
     @property
     def episodes(self) -> int:
@@ -321,21 +429,69 @@ class StudyResult:
 
     @property
     def best_cost(self) -> float:
-        """Lowest raw cost ``J`` (rad); ``inf`` if no episode finished without diverging."""
+        """Lowest raw cost ``J`` of a single episode (rad); ``inf`` if every episode diverged."""
         i = self.best_index
         return math.inf if i is None else float(self.cost[i])
 
+    @functools.cached_property
+    def recommendation(self) -> Recommendation | None:
+        """The recommended parameter set (best estimated mean cost), or ``None``.
+
+        The tuner's recommendation when it makes one, else the best episode's parameters;
+        ``None`` when no episode finished without diverging.
+        """
+        free: dict[str, float] | None = None
+        source = "best episode"
+        model = None
+        if self.recommended is not None and any(_same_params(p, self.recommended) for p in self.params):
+            free, source, model = dict(self.recommended), "tuner", self.recommended_estimate
+        elif self.best_index is not None:
+            free = dict(self.params[self.best_index])
+        if free is None:
+            return None
+        episodes = tuple(i for i, p in enumerate(self.params) if _same_params(p, free))
+        costs: list[float] = []
+        seeds: list[int] = []
+        for i in episodes:
+            c = self.repeat_costs[i] if i < len(self.repeat_costs) else (float(self.cost[i]),)
+            sd = self.repeat_seeds[i] if i < len(self.repeat_seeds) else (int(self.seeds[i]),) * len(c)
+            costs.extend(float(v) for v in c)
+            seeds.extend(int(v) for v in sd)
+        mean, stderr = _estimate(costs, seeds, _random_costs(self.config))
+        est, se, where = (mean, stderr, "episodes") if model is None else (model[0], model[1], "model")
+        return Recommendation(params=free, full=self.space.full(free), episodes=episodes,
+                              cost_estimate=est, cost_stderr=se, estimate_source=where, episodes_mean=mean,
+                              episodes_stderr=stderr, n_samples=len(costs), source=source)
+
     @property
     def best_params(self) -> dict[str, float] | None:
-        """Best free and fixed parameters (gain names), or ``None``."""
-        i = self.best_index
-        return None if i is None else self.space.full(self.params[i])
+        """The recommended free and fixed parameters (gain names), or ``None``."""
+        rec = self.recommendation
+        return None if rec is None else dict(rec.full)
 
     @property
     def best_spec(self) -> ControllerSpec | None:
-        """The best parameters as a :class:`ControllerSpec`, or ``None``."""
+        """The recommended parameters as a :class:`ControllerSpec`, or ``None``."""
+        rec = self.recommendation
+        return None if rec is None else self.space.spec(rec.params)
+
+    @property
+    def best_cost_estimate(self) -> float:
+        """Estimated mean cost of the recommendation (rad): the average of its episodes."""
+        rec = self.recommendation
+        return math.inf if rec is None else rec.cost_estimate
+
+    @property
+    def best_cost_stderr(self) -> float | None:
+        """Standard error of :attr:`best_cost_estimate` (rad), ``None`` if not estimable."""
+        rec = self.recommendation
+        return None if rec is None else rec.cost_stderr
+
+    @property
+    def best_episode_params(self) -> dict[str, float] | None:
+        """Free and fixed parameters of the best single episode, or ``None``."""
         i = self.best_index
-        return None if i is None else self.space.spec(self.params[i])
+        return None if i is None else self.space.full(self.params[i])
 
     @property
     def best_so_far(self) -> NDArray[np.float64]:
@@ -376,9 +532,12 @@ class StudyResult:
 
     def to_dict(self, history: bool = False) -> dict[str, Any]:
         """Strict-JSON-safe summary (``null`` for non-finite numbers); ``history`` adds per-episode lists."""
+        rec = self.recommendation
         out: dict[str, Any] = {
             "best_cost": _finite_or_none(self.best_cost),
             "best_params": self.best_params,
+            "best_cost_estimate": None if rec is None else _finite_or_none(rec.cost_estimate),
+            "best_cost_stderr": None if rec is None else rec.cost_stderr,
             "episodes": self.episodes,
             "unstable_episodes": self.unstable_episodes,
             "wall_time_s": self.wall_time_s,
@@ -387,6 +546,11 @@ class StudyResult:
             "diverged_episodes": int(self.diverged.sum()),
             "stability_checked": self.stable is not None,
             "best_episode": self.best_index,
+            "best_episode_params": self.best_episode_params,
+            "best_cost_estimate_source": None if rec is None else rec.estimate_source,
+            "recommendation_source": None if rec is None else rec.source,
+            "recommended_episodes": None if rec is None else list(rec.episodes),
+            "recommended_episodes_cost_mean": None if rec is None else _finite_or_none(rec.episodes_mean),
             "controller": self.controller,
             "tuner": self.tuner,
             "seed": self.seed,
@@ -415,7 +579,7 @@ class StudyResult:
         return p
 
     def to_toml(self) -> str:
-        """Best gains in the ``flexjoint simulate --gains`` TOML format."""
+        """The recommended gains in the ``flexjoint simulate --gains`` TOML format."""
         spec = self.best_spec
         if spec is None:
             raise StudyError("the study has no episode that did not diverge; no gains to write")
@@ -457,12 +621,17 @@ class StudyResult:
             f"study {self.path or '(in memory)'}: {self.controller}, tuner {self.tuner}, seed {self.seed}"
             f" — {self.episodes}/{self.budget} episodes ({state})",
         ]
-        if self.best_index is None:
+        rec = self.recommendation
+        if self.best_index is None or rec is None:
             lines.append("  no episode finished without diverging")
         else:
-            lines.append(f"  best cost J = {self.best_cost:.6g} rad at episode {self.best_index}")
-            bp = self.best_params or {}
-            lines.append("  best params: " + ", ".join(f"{k} = {v:.6g}" for k, v in bp.items()))
+            se = "" if rec.cost_stderr is None else f" ± {rec.cost_stderr:.3g}"
+            how = ("the tuner's model" if rec.estimate_source == "model"
+                   else f"its {rec.n_samples} episode(s)")
+            lines.append(f"  recommended ({rec.source}): estimated mean J = {rec.cost_estimate:.6g}{se} rad "
+                         f"from {how}; {rec.n_samples} episode(s) run with it")
+            lines.append("  recommended params: " + ", ".join(f"{k} = {v:.6g}" for k, v in rec.full.items()))
+            lines.append(f"  best single episode J = {self.best_cost:.6g} rad (episode {self.best_index})")
         checked = "" if self.stable is not None else " (stability analysis unavailable)"
         lines.append(
             f"  unstable episodes {self.unstable_episodes} (diverged {int(self.diverged.sum())}){checked}"
@@ -597,10 +766,54 @@ class _Trials:
     wall: list[float] = field(default_factory=list)
     sim: list[float] = field(default_factory=list)
     tuner: list[float] = field(default_factory=list)
+    costs: list[tuple[float, ...]] = field(default_factory=list)
+    seeds: list[tuple[int, ...]] = field(default_factory=list)
+    #: The tuner's recommendation after episode ``idx`` (only where one was stored).
+    recommended: dict[int, tuple[dict[str, float], tuple[float, float | None] | None]] = field(
+        default_factory=dict)
     last_state: dict[str, Any] | None = None
 
     def __len__(self) -> int:
         return len(self.params)
+
+    def truncate(self, n: int) -> None:
+        """Forget the episodes from index ``n`` on."""
+        for lst in (self.params, self.cost, self.objective, self.diverged, self.seed, self.wall, self.sim,
+                    self.tuner, self.costs, self.seeds):
+            del lst[n:]
+        for i in [i for i in self.recommended if i >= n]:
+            del self.recommended[i]
+
+    def recommended_at(self, n: int) -> tuple[dict[str, float], tuple[float, float | None] | None] | None:
+        """The latest recommendation (and the tuner's estimate) stored for one of the first ``n`` episodes."""
+        idx = [i for i in self.recommended if i < n]
+        return self.recommended[max(idx)] if idx else None
+
+
+#: Keys of the stored ``tuner_state`` when the tuner made a recommendation.
+_STATE_KEYS = frozenset({"recommended", "estimate", "tuner_state"})
+
+#: A recommendation as kept in memory: free parameters and the tuner's (estimate, stderr).
+_Rec = tuple[dict[str, float], tuple[float, float | None] | None]
+
+
+def _pack_state(snapshot: dict[str, Any] | None, recommended: _Rec | None) -> dict[str, Any] | None:
+    if recommended is None:
+        return snapshot
+    params, est = recommended
+    return {"recommended": {k: float(v) for k, v in params.items()},
+            "estimate": None if est is None else [est[0], est[1]], "tuner_state": snapshot}
+
+
+def _unpack_state(stored: Any) -> tuple[dict[str, Any] | None, _Rec | None]:
+    """``(tuner snapshot, recommendation)`` of a stored ``tuner_state``."""
+    if isinstance(stored, dict) and set(stored) == _STATE_KEYS:
+        rec, est = stored["recommended"], stored["estimate"]
+        if not isinstance(rec, dict) or not (est is None or (isinstance(est, list) and len(est) == 2)):
+            raise ValueError("damaged recommendation")
+        estimate = None if est is None else (float(est[0]), None if est[1] is None else float(est[1]))
+        return stored["tuner_state"], ({str(k): float(v) for k, v in rec.items()}, estimate)
+    return stored, None
 
 
 def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
@@ -608,9 +821,9 @@ def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
     try:
         rows = conn.execute(
             "SELECT idx, params, cost, objective, diverged, seed, wall_time_s, sim_time_s, "
-            "tuner_time_s FROM trials ORDER BY idx"
+            "tuner_time_s, seeds, costs FROM trials ORDER BY idx"
         ).fetchall()
-        for k, (idx, params, cost, objective, diverged, seed, wall, sim, tun) in enumerate(rows):
+        for k, (idx, params, cost, objective, diverged, seed, wall, sim, tun, seeds, costs) in enumerate(rows):
             if idx != k:
                 raise StudyError(f"{where} is missing episode {k}; the file was edited or damaged")
             loaded = json.loads(params)
@@ -624,9 +837,17 @@ def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
             t.wall.append(float(wall))
             t.sim.append(float(sim))
             t.tuner.append(float(tun))
+            t.seeds.append(tuple(int(v) for v in json.loads(seeds)))
+            t.costs.append(tuple(math.inf if v is None else float(v) for v in json.loads(costs)))
         if rows:
+            for idx, state in conn.execute(
+                "SELECT idx, tuner_state FROM trials WHERE tuner_state LIKE '%\"recommended\":%' ORDER BY idx"
+            ):
+                _, rec = _unpack_state(json.loads(state))
+                if rec is not None:
+                    t.recommended[int(idx)] = rec
             st = conn.execute("SELECT tuner_state FROM trials WHERE idx = ?", (len(rows) - 1,)).fetchone()
-            t.last_state = None if st is None or st[0] is None else json.loads(st[0])
+            t.last_state = _unpack_state(None if st is None or st[0] is None else json.loads(st[0]))[0]
     except (sqlite3.DatabaseError, json.JSONDecodeError, TypeError, ValueError, AttributeError) as exc:
         raise StudyError(f"{where} has damaged trials ({exc})") from None
     return t
@@ -647,6 +868,7 @@ def _build_result(
             space, space.gains_array(list(params)), sim, PlantParams(**cfg["plant"]),
             Reference(**cfg["reference"]),
         )
+    rec = trials.recommended_at(n)
     return StudyResult(
         controller=str(d["controller"]), tuner=str(d["tuner"]), seed=int(d["seed"]),
         budget=int(d["budget"]), space=space, params=params,
@@ -659,6 +881,9 @@ def _build_result(
         sim_time=np.array(trials.sim[:n], dtype=np.float64),
         tuner_time=np.array(trials.tuner[:n], dtype=np.float64),
         interrupted=interrupted, path=path, config=dict(cfg),
+        recommended=None if rec is None else rec[0],
+        recommended_estimate=None if rec is None else rec[1],
+        repeat_costs=tuple(trials.costs[:n]), repeat_seeds=tuple(trials.seeds[:n]),
     )
 
 
@@ -982,7 +1207,7 @@ class Study:
     # ---------------------------------------------------------------- loop
     def _commit(
         self, idx: int, params: dict[str, float], out: Any, wall: float, sim: float, tun: float,
-        state: dict[str, Any] | None,
+        state: dict[str, Any] | None, recommended: _Rec | None = None,
     ) -> None:
         conn = self._conn
         if conn is None:  # pragma: no cover
@@ -993,7 +1218,8 @@ class Study:
             "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (idx, _dumps(params), _finite_or_none(out.cost), out.objective, int(out.diverged),
              out.seeds[0], _dumps(list(out.seeds)), _dumps([_finite_or_none(c) for c in out.costs]),
-             wall, sim, tun, None if state is None else _dumps(state), _now()),
+             wall, sim, tun, None if state is None and recommended is None
+             else _dumps(_pack_state(state, recommended)), _now()),
         )
         t = self._trials
         t.params.append(params)
@@ -1004,6 +1230,10 @@ class Study:
         t.wall.append(wall)
         t.sim.append(sim)
         t.tuner.append(tun)
+        t.costs.append(tuple(float(c) for c in out.costs))
+        t.seeds.append(tuple(int(v) for v in out.seeds))
+        if recommended is not None:
+            t.recommended[idx] = (dict(recommended[0]), recommended[1])
 
     def run(self, *, progress: bool = True, desc: str | None = None, position: int | None = None,
             batch: int = 256) -> StudyResult:
@@ -1037,7 +1267,8 @@ class Study:
         if callable(bind):  # tuners that certify stability check the study's own plant
             ref = self.objective.reference
             bind(plant=self.objective.plant, config=self.objective.config,
-                 set_point=ref.amplitude if ref.kind == "step" else 1.0)
+                 set_point=ref.amplitude if ref.kind == "step" else 1.0,
+                 noisy=self.objective.disturbance.is_random and self.noise == "fresh")
         interrupted = False
         bar = None
         try:
@@ -1089,6 +1320,10 @@ class Study:
             tuner.tell(p, out.objective)
             states.append(tuner.snapshot())
             tell_times.append(time.perf_counter() - a)
+        a = time.perf_counter()
+        rec_params = tuner.recommend()
+        recommended = None if rec_params is None else (rec_params, tuner.recommendation_estimate())
+        tell_times[-1] += time.perf_counter() - a
         k = len(asked)
         ask_each = (t1 - t0) / k
         sim_each = (t2 - t1) / k
@@ -1097,17 +1332,16 @@ class Study:
             for j, (p, out) in enumerate(zip(asked, outs, strict=True)):
                 tun = ask_each + tell_times[j]
                 wall = tun + sim_each
-                self._commit(start + j, p, out, wall, sim_each, tun, states[j] if j == k - 1 else None)
+                last = j == k - 1
+                self._commit(start + j, p, out, wall, sim_each, tun, states[j] if last else None,
+                             recommended if last else None)
                 if not out.diverged:
                     best = min(best, out.cost)
             conn.execute("COMMIT")
         except BaseException:
             with contextlib.suppress(sqlite3.DatabaseError):
                 conn.execute("ROLLBACK")
-            del self._trials.params[start:]
-            for lst in (self._trials.cost, self._trials.objective, self._trials.diverged,
-                        self._trials.seed, self._trials.wall, self._trials.sim, self._trials.tuner):
-                del lst[start:]
+            self._trials.truncate(start)
             raise
         self._trials.last_state = states[-1]
         if bar is not None:

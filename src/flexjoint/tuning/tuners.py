@@ -159,6 +159,25 @@ class Tuner(abc.ABC):
         """JSON-safe state after the last tell for a fast :meth:`restore` (``None``: replay)."""
         return None
 
+    def recommend(self) -> dict[str, float] | None:
+        """The free parameters this tuner recommends after what it was told, or ``None``.
+
+        A recommendation must be one of the parameter sets told (exactly the same
+        floats): the study estimates its mean cost from the episodes run with it. The
+        default ``None`` leaves the choice to the study, which recommends the best single
+        episode — under a noisy objective that is the luckiest episode, not the best
+        estimated mean, so noise-aware tuners override this.
+        """
+        return None
+
+    def recommendation_estimate(self) -> tuple[float, float | None] | None:
+        """The tuner's model estimate of the recommendation's mean cost and its standard error, rad.
+
+        ``None`` (the default): the study estimates it from the recommendation's own
+        episodes.
+        """
+        return None
+
     def restore(
         self, history: Sequence[tuple[Mapping[str, float], float]], snapshot: dict[str, Any] | None
     ) -> None:
