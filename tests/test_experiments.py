@@ -75,3 +75,65 @@ def test_rerun_resumes_and_gives_the_same_numbers(quick_run: Path) -> None:
     for tuner, study in after["studies"].items():
         for stage, d in study["stages"].items():
             assert d["episodes"] == before["studies"][tuner]["stages"][stage]["episodes"], (tuner, stage)
+
+
+def test_single_pd_on_the_exact_zoh_map(quick_run: Path) -> None:
+    from flexjoint import SimConfig
+    from flexjoint.analysis import discretize, linearize
+
+    res = json.loads((quick_run / "results.json").read_text())
+    ex = res["single_pd_exact"]
+    assert ex["tuned"] and ex["study"]["unstable_episodes"] == 0 and ex["options"] == {"margin": 0.0}
+    row = ex["row"]
+    spec = ControllerSpec("single-pd", kp=row["kp"], kd=row["kd"])
+    lin = linearize(spec)
+    assert discretize(lin, "zoh").spectral_radius == pytest.approx(row["spectral_radius_zoh"], abs=1e-12)
+    assert row["spectral_radius_zoh"] < 1 < row["spectral_radius_euler"]
+    exact = simulate(spec, config=SimConfig(integrator="exact"))
+    assert not exact.diverged and exact.cost == row["exact"]["cost"]
+    box = ex["box"]
+    assert box["euler"]["stable_fraction"] == 0 < box["zoh"]["stable_fraction"]
+    assert box["zoh"]["min_spectral_radius"] < 1 < box["euler"]["min_spectral_radius"]
+    report = (quick_run / "report.md").read_text()
+    assert "**The single PD on the machine.**" in report
+    assert "flexjoint on the exact ZOH map (exact integrator)" in report
+    assert f"{row['spectral_radius_zoh']:.6f}" in report
+    # stability verdicts use both maps
+    st = res["stability"]["published"]["pd-pd"]
+    assert st["locally_stable"] == (st["spectral_radius_zoh"] < 1 and st["spectral_radius_euler"] < 1)
+    assert "locally stable (both maps)" in report
+
+
+def test_every_fuzzy_set_against_its_own_pd(quick_run: Path) -> None:
+    import numpy as np
+import pytest
+
+    from flexjoint import simulate_batch
+
+    res = json.loads((quick_run / "results.json").read_text())
+    seeds = np.array(res["options"]["eval_seeds"])
+    report = (quick_run / "report.md").read_text()
+    assert "**Does each fuzzy set beat its own PD?**" in report
+    for key in ("published", "paper_protocol", "flexjoint"):
+        pd = ControllerSpec.from_mapping("pd-pd", res["tuned_values"][key]["pd-pd"])
+        j_pd = simulate_batch(pd, seeds=seeds, disturbance="uniform").cost
+        for name in ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy"):
+            c = res["fuzzy_vs_pd"][key][name]
+            spec = ControllerSpec.from_mapping(name, res["tuned_values"][key][name])
+            d = simulate_batch(spec, seeds=seeds, disturbance="uniform").cost - j_pd  # paired, common seeds
+            assert c["mean_difference"] == pytest.approx(d.mean(), rel=1e-12)
+            assert c["stderr"] == pytest.approx(d.std(ddof=1) / np.sqrt(d.size), rel=1e-12)
+            expect = ("beats" if d.mean() < -2 * c["stderr"] else "worse" if d.mean() > 2 * c["stderr"]
+                      else "no detectable difference")
+            assert c["verdict"] == expect
+            assert (c["verdict"] == "beats") == (not c["why"])  # every non-win is explained
+            from flexjoint.report import PAPER_NAMES, TITLES
+
+            line = f"- {TITLES[key]}, {PAPER_NAMES[name]}: " + ("beats its PD" if expect == "beats" else expect)
+            assert line in report
+    # the reproduced studies use the recommendation: the tuned values are the studies' best_params
+    from flexjoint.tuning import load_study
+
+    stage2 = load_study(quick_run / "studies" / "safe-bo" / "stage2_fuzzy-fuzzy.sqlite")
+    flat = ControllerSpec.from_mapping("fuzzy-fuzzy", res["tuned_values"]["flexjoint"]["fuzzy-fuzzy"]).flat()
+    assert {k: flat[k] for k in stage2.best_params} == stage2.best_params

@@ -241,6 +241,7 @@ def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int]) -> dict[str, d
             "cost_step": step.cost,
             "cost_sine": sine.cost,
             "cost_step_uniform_mean": float(noisy.cost.mean()),
+            "cost_step_uniform": [float(c) for c in noisy.cost],
             "cost_step_uniform_std": float(finite.std()) if finite.size else math.nan,
             "cost_sine_uniform_mean": float(noisy_sine.cost.mean()),
             "cost_sine_uniform_std": float(finite_sine.std()) if finite_sine.size else math.nan,
@@ -297,8 +298,81 @@ def _tracking_figures(run: _Run, kind: str, specs: dict[str, ControllerSpec], se
     return names
 
 
-def _single_pd_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) -> tuple[str, dict[str, Any]]:
+#: The single-PD study on the machine's map: exact zero-order-hold integrator, so safe-bo
+#: certifies on the exact ZOH map; margin 0 because no single-PD pair of the box has a
+#: ZOH spectral radius below 0.95 (docs/stability.md §3).
+SINGLE_PD_EXACT_OPTIONS: dict[str, Any] = {"margin": 0.0}
+
+
+def _single_pd_exact(opts: ReproduceOptions, run: _Run) -> dict[str, Any]:
+    """Tune the single PD with the exact integrator (safe-bo certifying on the exact ZOH map)."""
+    from .simulate import SimConfig
+    from .tuning import Study, default_space
+    from .tuning.safe import NoCertifiedGainsError
+
+    path = run.out / "studies" / "safe-bo" / "single-pd_exact.sqlite"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run.log("[reproduce] single PD on the exact zero-order-hold loop (safe-bo, exact integrator) …")
+    try:
+        with Study(path, default_space("single-pd"), tuner="safe-bo", seed=opts.seed,
+                   budget=opts.stage_budget, disturbance=opts.tuning_disturbance,
+                   config=SimConfig(integrator="exact"), tuner_options=SINGLE_PD_EXACT_OPTIONS,
+                   elsewhere="another --output directory") as st:
+            res = st.run(progress=False)
+    except NoCertifiedGainsError as exc:
+        return {"tuned": False, "reason": str(exc), "options": dict(SINGLE_PD_EXACT_OPTIONS)}
+    if res.interrupted:
+        raise KeyboardInterrupt
+    out: dict[str, Any] = {"tuned": res.best_spec is not None, "options": dict(SINGLE_PD_EXACT_OPTIONS),
+                           "study": _stage_summary(res)}
+    if res.best_spec is None:
+        out["reason"] = f"all {res.episodes} episodes diverged"
+    else:
+        out["spec"] = res.best_spec
+    return out
+
+
+def _single_pd_box(n_kp: int = 151, n_kd: int = 61) -> dict[str, Any]:
+    """Spectral radii of the single-PD loop on a grid of the paper's box, both maps."""
+    from .analysis import spectral_radius_batch
+    from .controllers import GAIN_FIELDS
+    from .tuning import default_space
+
+    space = default_space("single-pd")
+    (kp_lo, kd_lo), (kp_hi, kd_hi) = space.lower, space.upper
+    kp, kd = np.meshgrid(np.linspace(kp_lo, kp_hi, n_kp), np.linspace(kd_lo, kd_hi, n_kd), indexing="ij")
+    g = np.zeros((kp.size, len(GAIN_FIELDS)))
+    g[:, GAIN_FIELDS.index("kp")], g[:, GAIN_FIELDS.index("kd")] = kp.ravel(), kd.ravel()
+    out: dict[str, Any] = {"grid": [n_kp, n_kd]}
+    for method in ("euler", "zoh"):
+        rho = spectral_radius_batch("single-pd", g, method=method)
+        i = int(np.argmin(rho))
+        out[method] = {"stable_fraction": float(np.mean(rho < 1.0)), "min_spectral_radius": float(rho[i]),
+                       "argmin": {"kp": float(kp.ravel()[i]), "kd": float(kd.ravel()[i])}}
+    return out
+
+
+def _single_pd_row(spec: ControllerSpec) -> dict[str, Any]:
+    """One single-PD gain pair: spectral radii of both maps, an Euler and an exact episode."""
+    from .analysis import spectral_radius_batch
+    from .simulate import SimConfig
+
+    g = spec.to_array()
+    row: dict[str, Any] = {"kp": spec.kp, "kd": spec.kd,
+                           "spectral_radius_euler": float(spectral_radius_batch("single-pd", g, method="euler")[0]),
+                           "spectral_radius_zoh": float(spectral_radius_batch("single-pd", g, method="zoh")[0])}
+    for key, cfg in (("euler", None), ("exact", SimConfig(integrator="exact"))):
+        tr = simulate(spec, config=cfg)
+        row[key] = {"diverged": tr.diverged, "cost": tr.cost,
+                    "diverged_at_s": float(tr.t[-1]) if tr.diverged else None}
+    return row
+
+
+def _single_pd_figure(
+    run: _Run, specs: dict[str, dict[str, ControllerSpec]], exact: ControllerSpec | None = None,
+) -> tuple[str, dict[str, Any]]:
     from .plots import pyplot, save_figure
+    from .simulate import SimConfig
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.6))
@@ -311,12 +385,19 @@ def _single_pd_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]) ->
         ax.plot(tr.t, np.clip(tr.states[:, 0], -3, 3), color=f"C{i}", label=lab)
         info[key] = {"diverged": tr.diverged, "cost": tr.cost,
                      "diverged_at_s": float(tr.t[-1]) if tr.diverged else None,
-                     "settling_time_s": tr.metrics.settling_time_s, "final_error": tr.metrics.final_error}
+                     "settling_time_s": tr.metrics.settling_time_s, "final_error": tr.metrics.final_error,
+                     **_single_pd_row(group["single-pd"])}
+    if exact is not None:
+        tr = simulate(exact, config=SimConfig(integrator="exact"))
+        lab = (f"flexjoint, exact ZOH (kp={tr.controller.kp:.4g}, kd={tr.controller.kd:.4g}), "
+               "exact integrator" + (f", diverged at t = {tr.t[-1]:.2f} s" if tr.diverged else ""))
+        ax.plot(tr.t, np.clip(tr.states[:, 0], -3, 3), color=f"C{len(specs)}", ls="-.", label=lab)
     ax.axhline(1.0, color="k", ls="--", lw=1, label="reference")
     ax.set_ylim(-3.2, 3.2)
     ax.set_xlabel("time t (s)")
     ax.set_ylabel("link angle $x_1$ (rad), clipped to ±3")
-    ax.set_title("single PD (ablation baseline), step reference, no disturbance")
+    ax.set_title("single PD (ablation baseline), step reference, no disturbance"
+                 + ("; Euler unless marked exact" if exact is not None else ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
     return run.fig(save_figure(fig, run.out / "single_pd", ("png", "svg"))), info
@@ -443,12 +524,13 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
                   **{key: _evaluate(specs[key], seeds) for key in ("paper_protocol", "flexjoint")}}
     stability = {"published": stab_published,
                  **_stability({key: specs[key] for key in ("paper_protocol", "flexjoint")})}
+    single_exact = _single_pd_exact(opts, run)
     run.log("[reproduce] stability certificate …")
     from .analysis.certificate import certificate_section
 
     certificate = certificate_section(specs, quick=opts.quick).data
     figures["convergence"] = _convergence_figures(run, protocol)
-    figures["single_pd"], single_info = _single_pd_figure(run, specs)
+    figures["single_pd"], single_info = _single_pd_figure(run, specs, single_exact.get("spec"))
     figures["better_tuning"] = _better_tuning_figure(run, specs)
     studies = {t: _study_summary(r) for t, r in protocol.items()}
     from .paper import tuning_comparison
@@ -468,7 +550,13 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "evaluation": evaluation,
         "stability": stability,
         "certificate": certificate,
+        "fuzzy_vs_pd": _fuzzy_vs_pd(evaluation, specs, protocol, opts),
         "single_pd": single_info,
+        "single_pd_exact": {
+            **{k: v for k, v in single_exact.items() if k != "spec"},
+            **({"row": _single_pd_row(single_exact["spec"])} if "spec" in single_exact else {}),
+            "box": _single_pd_box(),
+        },
         "flexjoint_not_tuned": not_tuned,
         "paper_comparison": [r.to_dict() for r in rows],
         "paper_comparison_trace": [r.trace() for r in rows],
@@ -541,6 +629,23 @@ def _roa_figure(run: _Run, n: int) -> tuple[dict[str, Any], str]:
     return summary, name
 
 
+def _stage_summary(st: Any) -> dict[str, Any]:
+    """What the report needs of one study."""
+    return {
+        "controller": st.controller,
+        "best_cost": st.best_cost,
+        "best_params": st.best_params,
+        "best_cost_estimate": st.best_cost_estimate,
+        "best_cost_stderr": st.best_cost_stderr,
+        "episodes": st.episodes,
+        "unstable_episodes": st.unstable_episodes,
+        "wall_time_s": st.wall_time_s,
+        "sim_time_s": st.sim_time_s,
+        "tuner_time_s": st.tuner_time_s,
+        "best_so_far": st.best_so_far.tolist(),
+    }
+
+
 def _study_summary(res: Any) -> dict[str, Any]:
     """What the report needs of one protocol run (every study's outcome and timing)."""
     return {
@@ -548,21 +653,105 @@ def _study_summary(res: Any) -> dict[str, Any]:
         "sim_time_s": res.sim_time_s,
         "tuner_time_s": res.tuner_time_s,
         "skipped": dict(res.skipped),
-        "stages": {
-            name: {
-                "controller": st.controller,
-                "best_cost": st.best_cost,
-                "best_params": st.best_params,
-                "episodes": st.episodes,
-                "unstable_episodes": st.unstable_episodes,
-                "wall_time_s": st.wall_time_s,
-                "sim_time_s": st.sim_time_s,
-                "tuner_time_s": st.tuner_time_s,
-                "best_so_far": st.best_so_far.tolist(),
-            }
-            for name, st in res.studies.items()
-        },
+        "stages": {name: _stage_summary(st) for name, st in res.studies.items()},
     }
+
+
+#: Fuzzy variants compared with the pd-pd of their own parameter set.
+FUZZY_VARIANTS: tuple[str, ...] = ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy")
+#: Study of the protocol that tuned each fuzzy variant's bounds.
+_FUZZY_STUDY = {"fuzzy-fuzzy": "stage2", "fuzzy-pd": "fuzzy-pd", "pd-fuzzy": "pd-fuzzy"}
+#: A fuzzy set beats its PD when the mean paired difference is below this many standard errors.
+BEATS_SE = 2.0
+
+
+def _largest_adjustment(spec: ControllerSpec) -> float:
+    """Largest |FLR bound| relative to the gain it adjusts (0 if the controller uses no FLR)."""
+    from .controllers import USES_FLR
+
+    use1, use2 = USES_FLR[spec.name]
+    rel = [0.0]
+    for use, flr, kp, kd in ((use1, spec.flr1, spec.kp1, spec.kd1), (use2, spec.flr2, spec.kp2, spec.kd2)):
+        if use and flr is not None:
+            for pair, gain in ((flr.kp, kp), (flr.kd, kd)):
+                rel.append(max(abs(pair[0]), abs(pair[1])) / max(abs(float(gain or 0.0)), 1e-12))
+    return max(rel)
+
+
+def _fuzzy_vs_pd(
+    evaluation: dict[str, dict[str, Any]], specs: dict[str, dict[str, ControllerSpec]],
+    protocol: dict[str, Any], opts: ReproduceOptions,
+) -> dict[str, dict[str, Any]]:
+    """Each fuzzy variant against the pd-pd of its own parameter set, on the common seeds.
+
+    The comparison is paired (common random numbers): ``d_s = J_fuzzy(s) - J_pd(s)`` for
+    every evaluation seed ``s``; its mean and standard error ``sd(d)/sqrt(n)``. The fuzzy
+    set *beats* its PD when the mean is below ``-BEATS_SE`` standard errors. When it does
+    not, the reasons found in the numbers are listed.
+    """
+    from .tuning import DEFAULT_TUNER
+
+    tuner_of = {"paper_protocol": "paper", "flexjoint": DEFAULT_TUNER}
+    out: dict[str, dict[str, Any]] = {}
+    for key, group in evaluation.items():
+        pd = np.array(group["pd-pd"]["cost_step_uniform"])
+        out[key] = {}
+        for name in FUZZY_VARIANTS:
+            fz = np.array(group[name]["cost_step_uniform"])
+            ok = np.isfinite(fz) & np.isfinite(pd)
+            d = fz[ok] - pd[ok]
+            mean = float(d.mean()) if d.size else math.nan
+            se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size >= 2 else math.nan
+            if not (math.isfinite(mean) and math.isfinite(se)):
+                verdict = "undetermined"
+            elif mean < -BEATS_SE * se:
+                verdict = "beats"
+            elif mean > BEATS_SE * se:
+                verdict = "worse"
+            else:
+                verdict = "no detectable difference"
+            why: list[str] = []
+            if verdict != "beats":
+                if int((~ok).sum()):
+                    why.append(f"{int((~ok).sum())} of {ok.size} evaluation episodes diverged")
+                if verdict == "no detectable difference":
+                    why.append(f"the paired difference ({mean:+.4g} rad) is within {BEATS_SE:g} standard errors "
+                               f"({se:.3g} rad) over {d.size} seeds: more evaluation seeds would be needed to "
+                               "tell them apart")
+                nd_f, nd_p = group[name]["cost_step"], group["pd-pd"]["cost_step"]
+                if math.isfinite(nd_f) and math.isfinite(nd_p):
+                    if nd_f < nd_p:
+                        why.append(f"without disturbance it does beat its PD (J {nd_f:.4g} vs {nd_p:.4g} rad): its "
+                                   "advantage does not survive the disturbance")
+                    else:
+                        why.append(f"it is not better without disturbance either (J {nd_f:.4g} vs {nd_p:.4g} rad)")
+                adj = _largest_adjustment(specs[key][name])
+                if adj < 0.05:
+                    why.append(f"its bounds are nearly neutral (largest adjustment {100 * adj:.2g} % of its gain), "
+                               "so it acts almost like the PD")
+                tuner = tuner_of.get(key)
+                run_of = protocol.get(tuner) if tuner is not None else None
+                st = None if run_of is None else run_of.studies.get(_FUZZY_STUDY[name])
+                if st is not None:
+                    rec = st.recommendation
+                    if rec is not None and rec.source == "best episode" and opts.tuning_disturbance != "none":
+                        why.append(f"its bounds are the best single noisy episode of a {st.episodes}-episode study "
+                                   f"(tuner '{tuner}' keeps the luckiest episode), not the best estimated mean")
+                    elif rec is not None and rec.cost_stderr is not None:
+                        why.append(f"the tuning study's own estimate for these bounds is {rec.cost_estimate:.4g} "
+                                   f"± {rec.cost_stderr:.2g} rad after {st.episodes} episodes")
+                if key == "published":
+                    why.append("these are the paper's published bounds, evaluated as published")
+                if opts.quick:
+                    why.append(f"quick mode: only {opts.stage_budget} tuning episodes per stage")
+            out[key][name] = {
+                "mean_difference": mean, "stderr": se, "seeds": int(d.size), "verdict": verdict,
+                "relative_difference": mean / float(pd[ok].mean()) if d.size else math.nan,
+                "cost_uniform_mean": float(fz.mean()), "pd_cost_uniform_mean": float(pd.mean()),
+                "cost_step": group[name]["cost_step"], "pd_cost_step": group["pd-pd"]["cost_step"],
+                "why": why,
+            }
+    return out
 
 
 def _convergence_figures(run: _Run, protocol: dict[str, Any]) -> dict[str, str]:
@@ -595,9 +784,9 @@ def _write_tables(run: _Run, results: dict[str, Any]) -> None:
                 ev[k][n]["step_final_error"], ev[k][n]["step_peak_torque"]] for k in SETS for n in CONTROLLERS])
     st = results["stability"]
     run.table("stability", ["set", "controller", "spectral_radius_zoh", "spectral_radius_euler",
-                            "theorem1_all", "tf_num", "tf_den"],
+                            "locally_stable", "theorem1_all", "tf_num", "tf_den"],
               [[k, n, st[k][n]["spectral_radius_zoh"], st[k][n]["spectral_radius_euler"],
-                all(st[k][n]["theorem1_conditions"].values()),
+                st[k][n]["locally_stable"], all(st[k][n]["theorem1_conditions"].values()),
                 " ".join(f"{c:.6g}" for c in st[k][n]["tf_num"]),
                 " ".join(f"{c:.6g}" for c in st[k][n]["tf_den"])] for k in SETS for n in ("pd-pd", "fuzzy-fuzzy")])
     run.table("paper_comparison", ["quantity", "paper", "reproduced", "difference", "explanation", "computed_by"],

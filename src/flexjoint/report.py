@@ -77,6 +77,101 @@ def _img(name: str, alt: str) -> str:
     return f"![{alt}]({name})"
 
 
+def _rho(v: float | None) -> str:
+    """A spectral radius with enough digits to tell it from 1."""
+    if v is None or not math.isfinite(v):
+        return _f(v)
+    return f"{v:.6f}"
+
+
+def _episode(e: dict[str, Any] | None) -> str:
+    if not e:
+        return "—"
+    if e["diverged"]:
+        return f"diverges at t = {_f(e['diverged_at_s'], 3)} s"
+    return f"J = {_f(e['cost'])} rad"
+
+
+def _single_pd_machine(add: Any, r: dict[str, Any]) -> None:
+    """The single PD under the simulator's Euler map and under the exact zero-order hold."""
+    ex = r.get("single_pd_exact")
+    if not ex:
+        return
+    sp = r["single_pd"]
+    box = ex["box"]
+    not_tuned = r.get("flexjoint_not_tuned", {})
+    rows = []
+    for s in SETS:
+        info = sp[s]
+        label = TITLES[s] + (" (not tuned: safe-bo refused, column repeats the paper protocol)"
+                             if s == "flexjoint" and "single-pd" in not_tuned else "")
+        rows.append([label, info.get("kp"), info.get("kd"), _rho(info.get("spectral_radius_euler")),
+                     _rho(info.get("spectral_radius_zoh")), _episode(info.get("euler")), _episode(info.get("exact"))])
+    row = ex.get("row")
+    if row is not None:
+        rows.append(["flexjoint on the exact ZOH map (exact integrator)", row["kp"], row["kd"],
+                     _rho(row["spectral_radius_euler"]), _rho(row["spectral_radius_zoh"]), _episode(row["euler"]),
+                     _episode(row["exact"])])
+    add("**The single PD on the machine.** The simulator's map (10 Euler steps per control period) and "
+        "the exact zero-order-hold map of the continuous plant (the real machine's sampled-data loop) "
+        "disagree near the stability edge. On a "
+        f"{box['grid'][0]} × {box['grid'][1]} grid of the single-PD box, the Euler map is stable for "
+        f"{100 * box['euler']['stable_fraction']:.2f} % of the gain pairs (smallest spectral radius "
+        f"{box['euler']['min_spectral_radius']:.4f} at kp = {_f(box['euler']['argmin']['kp'])}, "
+        f"kd = {_f(box['euler']['argmin']['kd'])}), the exact ZOH map for "
+        f"{100 * box['zoh']['stable_fraction']:.2f} % (smallest {box['zoh']['min_spectral_radius']:.4f} at "
+        f"kp = {_f(box['zoh']['argmin']['kp'])}, kd = {_f(box['zoh']['argmin']['kd'])}).\n")
+    add(_table(["single PD", "kp", "kd", "ρ (Euler)", "ρ (exact ZOH)", "Euler episode",
+                "exact-integrator episode"], rows) + "\n")
+    if row is not None:
+        st = ex["study"]
+        euler_ok = box["euler"]["stable_fraction"] > 0
+        add(("Because no single-PD pair of the box is locally stable under the Euler map, "
+             if not euler_ok else "")
+            + "the paper's conclusion that a single PD cannot stabilize the plant is "
+            + ("partly an artefact of its Euler simulation" if not euler_ok else "not supported here")
+            + f": tuned with the exact integrator ({st['episodes']} episodes, safe-bo certifying on the exact "
+            f"ZOH map with margin {ex['options']['margin']:g}, {st['unstable_episodes']} unstable episodes), "
+            f"the single PD kp = {_f(row['kp'])}, kd = {_f(row['kd'])} has ZOH spectral radius "
+            f"{_rho(row['spectral_radius_zoh'])} (Euler map: {_rho(row['spectral_radius_euler'])}); its "
+            f"exact-integrator episode gives {_episode(row['exact'])}, its Euler episode "
+            f"{_episode(row['euler'])}. Local stability "
+            "is not performance: with ρ this close to 1 a small error needs "
+            f"{_f(-1.0 / math.log(row['spectral_radius_zoh']), 3)} control periods to shrink by a factor e "
+            "(and grows on the way), so the single PD stays far behind the cascades.\n")
+    else:
+        add(f"flexjoint did not tune a single PD on the exact ZOH map: {ex.get('reason', 'not run')}.\n")
+
+
+def _fuzzy_vs_pd_section(add: Any, r: dict[str, Any]) -> None:
+    """For every fuzzy set: does it beat its own PD on the common evaluation seeds, and if not, why."""
+    fv = r.get("fuzzy_vs_pd")
+    if not fv:
+        return
+    n = len(r["options"]["eval_seeds"])
+    add(f"**Does each fuzzy set beat its own PD?** Paired on the {n} common evaluation seeds (uniform "
+        "disturbance): the difference J(fuzzy) − J(PD of the same set) per seed, its mean and standard error. "
+        "A set *beats* its PD when the mean difference is below −2 standard errors.\n")
+    rows = []
+    for s in SETS:
+        for name, c in fv.get(s, {}).items():
+            rows.append([TITLES[s], PAPER_NAMES[name], c["cost_uniform_mean"], c["pd_cost_uniform_mean"],
+                         f"{_f(c['mean_difference'])} ± {_f(c['stderr'], 2)}",
+                         f"{100 * c['relative_difference']:+.1f} %" if math.isfinite(c["relative_difference"]) else "—",
+                         c["verdict"]])
+    add(_table(["set", "fuzzy controller", "mean J (fuzzy)", "mean J (its PD)", "difference (rad) ± SE",
+                "relative", "verdict"], rows) + "\n")
+    for s in SETS:
+        for name, c in fv.get(s, {}).items():
+            if c["verdict"] == "beats":
+                add(f"- {TITLES[s]}, {PAPER_NAMES[name]}: beats its PD by {-c['mean_difference']:.3g} rad "
+                    f"({-100 * c['relative_difference']:.1f} %, {-c['mean_difference'] / c['stderr']:.1f} standard "
+                    "errors).")
+            else:
+                add(f"- {TITLES[s]}, {PAPER_NAMES[name]}: {c['verdict']}; why: " + "; ".join(c["why"]) + ".")
+    add("")
+
+
 def write_report(out: Path, r: dict[str, Any]) -> Path:
     """Write ``out/report.md`` from the results dictionary; return its path."""
     o = r["options"]
@@ -126,14 +221,18 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     srows = []
     for tuner, s in r["studies"].items():
         for stage in s.get("skipped", {}):
-            srows.append([tuner, stage + " (not run)", None, 0, 0, None])
+            srows.append([tuner, stage + " (not run)", None, None, 0, 0, None])
         for stage, d in s["stages"].items():
-            srows.append([tuner, stage, d.get("best_cost"), d.get("episodes"), d.get("unstable_episodes"),
-                          d.get("wall_time_s")])
-    add(_table(["tuner", "stage", "best cost J (rad)", "episodes", "unstable episodes", "wall time (s)"],
-               srows) + "\n")
-    add("Best costs during tuning are single noisy episodes when tuning under disturbance; the tables "
-        "below re-evaluate every set without disturbance and on common disturbance seeds.\n")
+            est, se = d.get("best_cost_estimate"), d.get("best_cost_stderr")
+            srows.append([tuner, stage, d.get("best_cost"),
+                          None if est is None else (_f(est) + ("" if se is None else f" ± {_f(se, 2)}")),
+                          d.get("episodes"), d.get("unstable_episodes"), d.get("wall_time_s")])
+    add(_table(["tuner", "stage", "best single episode J (rad)", "recommendation: estimated mean J (rad)",
+                "episodes", "unstable episodes", "wall time (s)"], srows) + "\n")
+    add("Each stage's result is its recommendation, the parameter set with the best estimated mean cost "
+        "(flexjoint's tuner: its model's estimate; the paper's tuner keeps its best episode). Under the tuning "
+        "disturbance the best single episode is a lucky draw, not a measure of the gains; the tables below "
+        "re-evaluate every set without disturbance and on common disturbance seeds.\n")
 
     # ------------------------------------------------------------------ tracking
     for kind, title in (("step", "Step (\"square-wave\") tracking"), ("sine", "Sine tracking")):
@@ -169,6 +268,7 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add("Single PD (torque straight from link errors): " + "; ".join(words) + ". The paper reports that its "
         "single PD oscillates; in this simulation (forward Euler, 50 ms hold) the published gains "
         + ("diverge." if sp["published"]["diverged"] else "do not diverge.") + "\n")
+    _single_pd_machine(add, r)
     add(_img(fig["ablation"], "ablation") + "\n")
     arows = [[PAPER_NAMES[c], *(ev[s][c][m] for s in SETS for m in ("cost_step", "cost_step_uniform_mean"))]
              for c in CONTROLLERS]
@@ -185,7 +285,9 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
         "x3d' = 0), derived symbolically; the paper's block-triangular Jacobian (assumes e3' = e4) and "
         "Theorem 1; and the true loop linearized about the set point with gravity, as continuous time and "
         "as the sampled-data map of one 50 ms period (exact ZOH and the simulator's 10 Euler steps). "
-        "Spectral radius < 1 means locally stable. See docs/stability.md for the derivation.\n")
+        "A loop is called locally stable when both spectral radii are below 1: stable in the simulation "
+        "and in the exact sampled-data loop of the continuous plant (the machine's). See docs/stability.md "
+        "for the derivation.\n")
     rows = []
     for s in SETS:
         for c in ("pd-pd", "fuzzy-fuzzy"):
@@ -195,10 +297,10 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
                          "all hold" if all(a["theorem1_conditions"].values()) else
                          "fails: " + ", ".join(k for k, v in a["theorem1_conditions"].items() if not v),
                          _eigs(a["closed_loop_eigs_continuous"]), a["spectral_radius_zoh"],
-                         a["spectral_radius_euler"]])
+                         a["spectral_radius_euler"], a["locally_stable"]])
     add(_table(["set", "controller", "TF numerator", "TF denominator", "TF poles", "paper Jacobian eigs",
-                "… FLR worst case", "Theorem 1", "true loop eigs (continuous)", "ρ (ZOH)", "ρ (Euler)"], rows)
-        + "\n")
+                "… FLR worst case", "Theorem 1", "true loop eigs (continuous)", "ρ (ZOH)", "ρ (Euler)",
+                "locally stable (both maps)"], rows) + "\n")
     if "roa" in fig and "region_of_attraction" in r:
         roa = r["region_of_attraction"]
         add(_img(fig["roa"], "regions of attraction") + "\n")
@@ -241,6 +343,7 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
             f"({_pct_lower(f_['cost_step_uniform_mean'], p_['cost_step_uniform_mean'])}); peak torque "
             f"{_f(f_['step_peak_torque'])} vs {_f(p_['step_peak_torque'])} N·m.")
     add("")
+    _fuzzy_vs_pd_section(add, r)
     add("Lower cost is bought with larger torque: compare the peak |u| column of the step-metrics table "
         "before reading a lower J as a better controller for a real machine.\n")
     _paper_sections(add, r)

@@ -14,7 +14,9 @@ result is checked numerically against the compiled plant and control law.
   :func:`step_response` (python-control's ``TimeResponseData``).
 * :func:`fuzzy_corners` — frozen-gain corners of the FLR output box.
 * :func:`region_of_attraction` — grid of initial states by batch simulation.
-* :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check.
+* :func:`spectral_radius_batch`, :func:`is_stable_batch` — the fast vectorized check
+  (by default against both the simulator's map and the exact ZOH map,
+  :func:`stability_methods`).
 * :func:`analyze` → :class:`StabilityReport`; :func:`analyze_to_json` for the CLI.
 * The classical baselines (:mod:`flexjoint.baselines`): :func:`linearize_baseline`,
   :func:`analyze_baseline` → :class:`BaselineReport`; for every controller
@@ -52,7 +54,13 @@ from .certificate import (
     compare_region,
     gain_box,
 )
-from .fast import effective_gains_batch, is_stable_batch, spectral_radius_batch
+from .fast import (
+    STABILITY_MAPS,
+    effective_gains_batch,
+    is_stable_batch,
+    spectral_radius_batch,
+    stability_methods,
+)
 from .linear import (
     DISCRETIZATIONS,
     THEOREM1_NAMES,
@@ -83,6 +91,7 @@ __all__ = [
     "CERTIFY_DISCRETIZATIONS",
     "DISCRETIZATIONS",
     "JSON_KEYS",
+    "STABILITY_MAPS",
     "STATE_NAMES",
     "THEOREM1_NAMES",
     "BaselineReport",
@@ -128,6 +137,7 @@ __all__ = [
     "plot_regions",
     "region_of_attraction",
     "spectral_radius_batch",
+    "stability_methods",
     "step_response",
     "theorem1_conditions",
     "transfer_function",

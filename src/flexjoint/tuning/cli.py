@@ -3,7 +3,9 @@
 The main CLI (:mod:`flexjoint.cli`) calls :func:`add_tune_arguments` and
 :func:`run_tune`; ``python -m flexjoint.tuning.cli ARGS`` runs the same command
 stand-alone. ``--json`` prints one strict JSON object on standard output with
-``best_cost, best_params, episodes, unstable_episodes, wall_time_s`` (and more keys).
+``best_cost`` (the best single episode), ``best_params`` (the recommendation: the best
+estimated mean), ``best_cost_estimate`` and ``best_cost_stderr`` (its estimated mean cost
+and standard error), ``episodes, unstable_episodes, wall_time_s`` (and more keys).
 ``--export`` CSV has no timing columns (the same bytes for the same command) unless
 ``--export-timing`` is given. Bad input raises :class:`~flexjoint.errors.FlexjointError`
 (exit status 2 in the main CLI), including ``--export`` / ``--gains-out`` paths that are the
@@ -32,6 +34,7 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``tune`` options to ``parser``."""
     from .._cliargs import add_disturbance_arguments, add_reference_arguments, add_scenario_arguments
     from ..families import controller_names
+    from ..kernel import INTEGRATORS
     from .objective import NOISE_MODES, STATISTICS
     from .tuners import DEFAULT_TUNER, available_tuners
 
@@ -47,6 +50,9 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="tuner option (VALUE read as JSON, else as text); repeatable")
     add_disturbance_arguments(p, what=" during tuning")
     add_reference_arguments(p, switch_follows_duration=False)
+    p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
+                   help="integrator of the episodes (the paper's: euler); with 'exact' a safe "
+                        "tuner certifies on the exact zero-order-hold map")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
@@ -74,7 +80,8 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="add the measured columns wall_time_s, sim_time_s, tuner_time_s to --export "
                         "(these differ from run to run)")
     p.add_argument("--gains-out", type=path_arg, default=None, metavar="FILE.toml",
-                   help="write the best gains in the --gains TOML format (default: no file)")
+                   help="write the recommended gains (best estimated mean) in the --gains TOML format "
+                        "(default: no file)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_scenario_arguments(p, what=(
@@ -180,6 +187,7 @@ def run_tune(args: argparse.Namespace) -> int:
             disturbance=dist, reference=ref, plant=plant, repeats=args.repeats, noise=noise,
             penalty=args.penalty, tuner_options=_tuner_options(args.tuner_option), scenario=scenario,
             statistic=args.statistic, cvar_level=cvar_level,
+            config=SimConfig(integrator=args.integrator),
         )
     for w in caught:
         if issubclass(w.category, StudyVersionWarning):
