@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from flexjoint import ControllerSpec, Disturbance, paper_preset, simulate
 from flexjoint.analysis import analyze, analyze_to_json
 from flexjoint.cli import main
@@ -106,7 +108,6 @@ def test_single_pd_on_the_exact_zoh_map(quick_run: Path) -> None:
 
 def test_every_fuzzy_set_against_its_own_pd(quick_run: Path) -> None:
     import numpy as np
-import pytest
 
     from flexjoint import simulate_batch
 
