@@ -123,6 +123,8 @@ def test_ctrl_c_during_the_renames_is_deferred_until_the_set_is_complete(
     _write_set(out, {"a.csv": "old a\n", "b.csv": "old b\n"})
     real_replace = os.replace
     sent = []
+    # whatever handler was installed before (the default, or one a library put there) comes back
+    before = signal.getsignal(signal.SIGINT)
 
     def replace_then_interrupt(src: str | Path, dst: str | Path) -> None:
         real_replace(src, dst)
@@ -136,7 +138,7 @@ def test_ctrl_c_during_the_renames_is_deferred_until_the_set_is_complete(
     manifest = verify_manifest(out)
     assert manifest is not None and sorted(manifest["files"]) == ["a.csv", "b.csv"]
     assert (out / "b.csv").read_text(encoding="utf-8") == "new b\n"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_stale_temporary_files_of_dead_processes_are_removed(tmp_path: Path) -> None:

@@ -33,8 +33,9 @@ try:
     from stable_baselines3.common.vec_env import VecEnv
     from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 except ImportError as exc:  # pragma: no cover - exercised without the extra
-    raise ImportError(
-        "flexjoint.rl.sb3 needs Stable-Baselines3; install flexjoint[rl] (pip install 'flexjoint[rl]')"
+    raise ModuleNotFoundError(
+        "flexjoint.rl.sb3 needs Stable-Baselines3; install flexjoint[rl] (pip install 'flexjoint[rl]')",
+        name=exc.name,
     ) from exc
 
 from ..vector_env import FlexibleJointVectorEnv
