@@ -10,8 +10,8 @@ file: inputs built in this process, chunks run, results assembled):
 1. in-process, ``numba.set_num_threads(1)`` and ``(2)``;
 2. ``local:1`` and ``local:2`` (LocalCluster of single-threaded worker processes; start-up
    timed apart); the speed-up of ``local:2`` over ``local:1`` (target ≥ 1.7× here);
-3. in-process, 1 thread, ``cost, diverged`` only — what the sweep would cost if the kernel
-   reported ``peak_torque`` itself (the sweep records trajectories to get it);
+3. in-process, 1 thread, ``cost, diverged`` only — the price of the ``peak_torque`` column
+   (the kernel reports it, so this should be the same as item 1);
 4. per-task overhead on ``local:2``: the median round trip of a one-episode chunk, minus
    one episode, and the scheduler's rate on trivial tasks;
 5. what stays in the client: building chunk inputs, and writing the Parquet file.

@@ -203,7 +203,8 @@ def test_help_names_the_controller_defaults_and_the_figure_formats(capsys: pytes
         main(["simulate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "trajectory.png and trajectory.svg" in text
-    for option in ("--ref-amplitude", "--ref-frequency", "--ref-phase", "--ref-switch-time", "--ref-period"):
+    for option in ("--ref-amplitude", "--ref-frequency", "--ref-phase", "--ref-switch-time", "--ref-period",
+                   "--ref-start", "--ref-start-time", "--ref-move-time"):
         assert option in text
 
 
@@ -213,6 +214,8 @@ def test_help_names_the_controller_defaults_and_the_figure_formats(capsys: pytes
     (["--reference", "square", "--ref-amplitude", "0.8", "--ref-period", "3"], Reference("square", 0.8, period=3.0)),
     (["--ref-amplitude", "-0.5", "--ref-switch-time", "4"], Reference("step", -0.5, switch_time=4.0)),
     (["--ref-switch-time", "inf"], Reference("step", switch_time=math.inf)),
+    (["--reference", "quintic", "--ref-amplitude", "0.8", "--ref-start", "0.1", "--ref-start-time", "0.5",
+      "--ref-move-time", "3"], Reference("quintic", 0.8, start=0.1, t_start=0.5, move_time=3.0)),
 ])
 def test_reference_options_give_that_reference(argv: list[str], reference: Reference,
                                                capsys: pytest.CaptureFixture[str]) -> None:

@@ -69,13 +69,17 @@ def _reference_defaults() -> dict[str, Any]:
 
 #: ``--ref-*`` option → (Reference field, the kinds it applies to, metavar, help text).
 _REF_OPTIONS: dict[str, tuple[str, tuple[str, ...], str, str]] = {
-    "--ref-amplitude": ("amplitude", ("step", "sine", "square"), "A", "reference amplitude A, rad"),
+    "--ref-amplitude": ("amplitude", ("step", "sine", "square", "quintic"), "A",
+                        "reference amplitude A, rad (quintic: the target angle)"),
     "--ref-frequency": ("omega", ("sine",), "OMEGA",
                         "sine: angular frequency ω of x1d = A sin(ω t + φ), rad/s (not Hz)"),
     "--ref-phase": ("phase", ("sine",), "PHI", "sine: phase φ, rad"),
     "--ref-switch-time": ("switch_time", ("step",), "T",
                           "step: time at which x1d returns to 0, s; 'inf' for never"),
     "--ref-period": ("period", ("square",), "T", "square: period, s"),
+    "--ref-start": ("start", ("quintic",), "RAD", "quintic: angle the move starts from, rad"),
+    "--ref-start-time": ("t_start", ("quintic",), "T", "quintic: time the move starts, s"),
+    "--ref-move-time": ("move_time", ("quintic",), "T", "quintic: duration of the move, s"),
 }
 
 
@@ -93,7 +97,8 @@ def add_reference_arguments(p: argparse.ArgumentParser, *, switch_follows_durati
 
     defaults = _reference_defaults()
     p.add_argument("--reference", default="step", choices=REFERENCES,
-                   help="link-angle reference: step (the paper's), sine or square wave")
+                   help="link-angle reference: step (the paper's), sine, square wave or quintic "
+                        "point-to-point move")
     for option, (name, _kinds, metavar, text) in _REF_OPTIONS.items():
         if name == "switch_time" and switch_follows_duration:
             shown = "the --duration, so the step lasts the whole episode"
