@@ -192,6 +192,9 @@ def test_registry_order_and_refusals(monkeypatch):
     names = [e.name for e in benchmark_entries()]
     assert names[:5] == ["single-pd", "pd-pd", "fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy"]
     assert next(e for e in benchmark_entries() if e.name == "fuzzy-fuzzy").tuning.after == ("pd-pd",)
+    assert {"lqr", "feedback-linearization", "composite"} <= set(names)  # the classical baselines
+    learned = next(e for e in benchmark_entries() if e.name == "learned")  # the shipped PPO policy
+    assert learned.controller == "learned" and learned.tuning.tune(None).name == "learned"
     monkeypatch.setattr(entries_module, "_REGISTERED", {})
     row = BenchmarkEntry("pd-pd/slow", "pd-pd", tuning=StudyTuning(lambda tuned: None))
     register_entry(row)

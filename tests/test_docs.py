@@ -198,3 +198,16 @@ def test_env_doc_integrators_and_errors() -> None:
         gym.make("flexjoint/FlexibleJoint-v0", plant={"mass": 1})
     with pytest.raises(ConfigError):
         gym.make("flexjoint/FlexibleJoint-v0", integrator="rk5")
+
+
+def test_conventions_parameter_table() -> None:
+    """docs/conventions.md's parameter table is PlantParams()'s defaults, every field once."""
+    from flexjoint.plant import PLANT_FIELDS, PlantParams
+
+    text = (ROOT / "docs" / "conventions.md").read_text(encoding="utf-8")
+    section = text.split("Default parameters", 1)[1].split("The cascaded PD law", 1)[0]
+    rows = dict(re.findall(r"^\| `(\w+)` \| ([-+0-9.eE]+) \|", section, re.M))
+    assert set(rows) == set(PLANT_FIELDS)
+    defaults = PlantParams()
+    for name in PLANT_FIELDS:
+        assert float(rows[name]) == getattr(defaults, name), name

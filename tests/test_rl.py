@@ -273,3 +273,19 @@ def test_learned_controller_in_the_kernel_equals_the_vector_env_evaluation() -> 
     np.testing.assert_allclose(kernel.cost, env.cost, rtol=1e-9)
     rec = simulate_batch(spec, seeds=[0], disturbance="uniform", record=True).trajectory(0)
     assert rec.controller.name == "learned" and rec.controller.u_max == spec.u_max
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["analyze", "--controller", "learned"], "learned has no linearized loop to analyze"),
+    (["tune", "--controller", "learned", "--study", "{tmp}/s.db", "--budget", "2"],
+     "learned has no parameters to tune"),
+])
+def test_learned_is_refused_where_it_has_nothing_to_offer(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from flexjoint.cli import main
+
+    assert main([a.replace("{tmp}", str(tmp_path)) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "s.db").exists()  # nothing half-made

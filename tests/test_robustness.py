@@ -166,7 +166,8 @@ def test_local_stability_matches_the_scalar_linearization():
     for label, spec in sets.items():
         for m, row in enumerate(plants):
             p = PlantParams(**dict(zip(PLANT_FIELDS, row.tolist(), strict=True)))
-            rho = discretize(linearize(spec, p), "euler").spectral_radius
+            lin = linearize(spec, p)  # stable on both the simulator's (Euler) and the exact ZOH map
+            rho = max(discretize(lin, "euler").spectral_radius, discretize(lin, "zoh").spectral_radius)
             assert est[label].stable[m] == (rho < 1.0), (label, m, rho)
             seen.add(bool(rho < 1.0))
     assert seen == {True, False}  # both verdicts occur

@@ -156,7 +156,9 @@ def test_stability_boundary_is_the_fast_check_at_each_point() -> None:
     for i, kp1 in enumerate(np.linspace(20, 150, 5)):
         for j, kd2 in enumerate(np.linspace(2, 12, 4)):
             g = paper_preset("pd-pd").with_flat(kp1=kp1, kd2=kd2).to_array()
-            assert rho[i, j] == spectral_radius_batch("pd-pd", g, plant=plant)[0]
+            # the larger radius of the simulator's (Euler) map and the exact zero-order-hold map
+            both = max(spectral_radius_batch("pd-pd", g, plant=plant, method=m)[0] for m in ("euler", "zoh"))
+            assert rho[i, j] == both
     assert (rho < 1).any() and (rho >= 1).any()
 
 

@@ -481,24 +481,30 @@ def register_stability_check(family: str, check: StabilityCheck) -> None:
 
 
 def _cascade_check(name: str, gains: NDArray[np.float64], plant: Any, set_point: float, config: Any) -> Any:
-    from .analysis import spectral_radius_batch
+    from .analysis import spectral_radius_batch, stability_methods
 
+    # the larger radius of the simulator's map and the exact zero-order-hold map
     return spectral_radius_batch(
-        name, gains, plant=plant, set_point=set_point, method=config.discretization,
+        name, gains, plant=plant, set_point=set_point, method=stability_methods(config.discretization),
         control_period=config.control_period, dt=config.dt, e_domain=config.e_domain,
         de_domain=config.de_domain,
     )
 
 
 def _baseline_check(name: str, gains: NDArray[np.float64], plant: Any, set_point: float, config: Any) -> Any:
-    from .analysis import family_spectral_radius_batch
+    from .analysis import family_spectral_radius_batch, stability_methods
     from .plant import PlantParams
 
-    # The drawn plant is the true one; the controller keeps its nominal model.
-    return family_spectral_radius_batch(
-        name, gains, plant=plant, set_point=set_point, discretization=config.discretization,
-        model=PlantParams(), control_period=config.control_period, dt=config.dt,
-    )
+    # The drawn plant is the true one; the controller keeps its nominal model. The larger
+    # radius of the simulator's map and the exact zero-order-hold map.
+    radii = [
+        family_spectral_radius_batch(
+            name, gains, plant=plant, set_point=set_point, discretization=method,
+            model=PlantParams(), control_period=config.control_period, dt=config.dt,
+        )
+        for method in stability_methods(config.discretization)
+    ]
+    return np.maximum.reduce(radii)
 
 
 register_stability_check("cascade", _cascade_check)
@@ -556,7 +562,8 @@ def local_stability(
     """The fast sampled-data stability check of every controller of ``sets`` on every plant.
 
     For the paper's controllers this is :func:`flexjoint.analysis.spectral_radius_batch`
-    (``ρ < 1``), on each drawn plant with the controller knowing that plant; other
+    (``ρ < 1`` on both the simulator's map and the exact zero-order-hold map, the larger
+    radius of the two), on each drawn plant with the controller knowing that plant; other
     families use the check registered with :func:`register_stability_check`, or are
     "n/a" (``stable is None``).
 
@@ -569,7 +576,8 @@ def local_stability(
     set_point : float
         Link set point, rad (the step reference's amplitude).
     config : SimConfig, optional
-        Time grid and integrator (its discretization is checked).
+        Time grid and integrator (its discretization and the exact zero-order hold are
+        checked).
     """
     from .families import controller_family
     from .plant import PLANT_FIELDS, PlantParams

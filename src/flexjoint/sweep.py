@@ -1085,14 +1085,17 @@ def stability_grid(result: SweepResult) -> NDArray[np.float64]:
 
     :func:`flexjoint.analysis.spectral_radius_batch` of each point's gains on its nominal
     plant (before any randomization), at the reference amplitude as set point, with the
-    sweep's discretization, control period, ``dt`` and FLR domains.
+    sweep's control period, ``dt`` and FLR domains: the larger radius of the sweep's own
+    map (its discretization) and the exact zero-order-hold map, the verdict the safe tuner
+    and the benchmark use.
 
     Returns
     -------
     ndarray, shape (n0, n1)
-        ``ρ(M)``; below 1 the equilibrium is locally asymptotically stable.
+        ``ρ(M)``; below 1 the equilibrium is locally asymptotically stable in the simulated
+        loop and in the sampled-data loop of the continuous plant.
     """
-    from .analysis import spectral_radius_batch
+    from .analysis import spectral_radius_batch, stability_methods
 
     d = result.definition
     ax0, ax1 = _grid_2d(d)
@@ -1103,7 +1106,7 @@ def stability_grid(result: SweepResult) -> NDArray[np.float64]:
         mask = inverse.reshape(-1) == k
         rho[mask] = spectral_radius_batch(
             d.controller, gains[mask], plant=PlantParams(**dict(zip(PLANT_FIELDS, row.tolist(), strict=True))),
-            set_point=d.reference.amplitude, method=d.config.discretization,
+            set_point=d.reference.amplitude, method=stability_methods(d.config.discretization),
             control_period=d.config.control_period, dt=d.config.dt,
             e_domain=d.config.e_domain, de_domain=d.config.de_domain,
         )

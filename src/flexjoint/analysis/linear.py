@@ -92,6 +92,10 @@ def _plant(plant: PlantParams | None) -> PlantParams:
 
 def _spec(spec: Any) -> ControllerSpec:
     if not isinstance(spec, ControllerSpec):
+        name = getattr(spec, "name", None)
+        if isinstance(name, str):
+            raise ConfigError(f"{name} has no linearized loop to analyze: the analysis covers the paper's "
+                              "controllers and the classical baselines")
         raise ConfigError(f"expected a ControllerSpec, got {type(spec).__name__}")
     return spec
 

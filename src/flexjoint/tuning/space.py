@@ -406,6 +406,9 @@ def default_space(
     (('log10_q1', 'log10_q2', 'log10_q3', 'log10_q4'), {'log10_r': 0.0})
     """
     family = controller_family(controller)
+    if not family.param_names:
+        raise ConfigError(f"{controller} has no parameters to tune (a trained policy's weights are learned, "
+                          "not searched: docs/env.md)")
     if family is not CASCADE:
         space = SearchSpace(controller, dict(family.search_bounds), dict(family.search_fixed))
         if bounds:
