@@ -312,11 +312,14 @@ def _add_reproduce(sub: Any) -> None:
 
 
 def _add_sweep(sub: Any) -> None:
+    from ._cliargs import DefaultsHelpFormatter
     from .sweep import add_sweep_arguments, run_sweep_command
 
     p = sub.add_parser("sweep", help="grid, random and Monte Carlo sweeps (in-process or on Dask)",
-                       description="Sweep gains and plant parameters over many episodes, one row per episode "
-                                   "(docs/distributed.md). Rerun the same command to resume an interrupted sweep.")
+                       description="Sweep gains, plant parameters and real-machine settings over many episodes, "
+                                   "one row per episode (docs/distributed.md). Rerun the same command to resume "
+                                   "an interrupted sweep.",
+                       formatter_class=DefaultsHelpFormatter)
     add_sweep_arguments(p)
     p.set_defaults(func=run_sweep_command)
 

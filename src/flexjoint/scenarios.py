@@ -49,6 +49,7 @@ __all__ = [
     "SCENARIOS",
     "Randomization",
     "Scenario",
+    "check_effects",
     "draw_plants",
     "scenario_table",
 ]
@@ -412,6 +413,60 @@ class Scenario:
             "randomize": None if self.randomize is None else self.randomize.to_dict(),
             "disturbance": None if self.disturbance is None else self.disturbance.to_dict(),
         }
+
+
+def check_effects(effects: ArrayLike, n_state: int, n_control: int) -> NDArray[np.float64]:
+    """Per-episode ``effects`` rows (:func:`flexjoint.kernel.effect_names` order), validated.
+
+    Parameters
+    ----------
+    effects : array_like, shape (4 + n_state,) or (B, 4 + n_state)
+        ``torque_limit`` (N·m, > 0, ``inf``: none), ``slew_limit`` (N·m/s, > 0, ``inf``:
+        none), ``quantization`` (rad, >= 0), ``delay`` (whole control periods, >= 0, below
+        ``n_control``), then one sensor-noise standard deviation per state component (>= 0).
+    n_state : int
+        State components of the plant.
+    n_control : int
+        Control steps per episode.
+
+    Returns
+    -------
+    ndarray, shape (B, 4 + n_state)
+        A float64 copy (``B = 1`` for one row).
+
+    Raises
+    ------
+    ParameterError
+        A wrong shape or a value out of range, naming the setting and the episode.
+    """
+    from .kernel import effect_names
+
+    names = effect_names(tuple(f"x{k + 1}" for k in range(n_state)))
+    try:
+        rows = np.array(effects, dtype=np.float64, ndmin=2)
+    except (TypeError, ValueError):
+        raise ParameterError(f"effects must be an array of numbers ({', '.join(names)})") from None
+    if rows.ndim != 2 or rows.shape[1] != len(names) or rows.shape[0] == 0:
+        raise ParameterError(f"effects must have shape ({len(names)},) or (B, {len(names)}) "
+                             f"({', '.join(names)}), got {np.shape(effects)}")
+    nf = len(EFFECT_FIELDS)
+    col = dict(zip(names, rows.T, strict=True))
+    bad: list[tuple[str, NDArray[np.bool_], str]] = [
+        ("torque_limit", ~(col["torque_limit"] > 0), "> 0 N·m (inf: none)"),
+        ("slew_limit", ~(col["slew_limit"] > 0), "> 0 N·m/s (inf: none)"),
+        ("quantization", ~(np.isfinite(col["quantization"]) & (col["quantization"] >= 0)), "a finite >= 0 rad"),
+        ("delay", ~((col["delay"] >= 0) & (col["delay"] < n_control) & (col["delay"] == np.floor(col["delay"]))),
+         f"a whole number of control periods in 0 … {n_control - 1} (shorter than the episode)"),
+    ]
+    noise = rows[:, nf:]
+    bad += [(n, ~(np.isfinite(noise[:, k]) & (noise[:, k] >= 0)), "a finite standard deviation >= 0")
+            for k, n in enumerate(names[nf:])]
+    for name, mask, need in bad:
+        if mask.any():
+            b = int(np.flatnonzero(mask)[0])
+            raise ParameterError(f"effects: {name} must be {need}, got {float(rows[b, names.index(name)])!r} "
+                                 f"(episode {b})")
+    return rows
 
 
 #: The ideal machine (every effect off).

@@ -693,6 +693,9 @@ class BatchResult:
         The real-machine scenario the batch ran.
     family : str
         The controller family.
+    effects : ndarray, shape (B, 8)
+        The real-machine settings each episode ran (:func:`flexjoint.kernel.effect_names`):
+        the scenario's, or the ``effects`` given.
     """
 
     cost: NDArray[np.float64]
@@ -717,6 +720,7 @@ class BatchResult:
     model_plants: NDArray[np.float64] | None = None
     scenario: Any = None
     family: str = "cascade"
+    effects: NDArray[np.float64] | None = None
 
     __eq__ = _dataclass_eq
     __hash__ = None  # type: ignore[assignment]  # holds arrays: compared by value, not hashable
@@ -900,6 +904,7 @@ def simulate_batch(
     record: bool = False,
     parallel: bool = True,
     scenario: Any = None,
+    effects: ArrayLike | None = None,
 ) -> BatchResult:
     """Run a batch of episodes in the compiled kernel.
 
@@ -942,6 +947,12 @@ def simulate_batch(
         Real-machine effects (torque and slew-rate limits, sensor noise, quantization,
         input delay), the controller's own plant model and plant randomization
         (:mod:`flexjoint.scenarios`); ``None`` for the ideal machine.
+    effects : array_like, shape (8,) or (B, 8), optional
+        Per-episode real-machine settings, replacing the scenario's: ``torque_limit``,
+        ``slew_limit``, ``quantization``, ``delay`` (whole control periods), then the sensor
+        noise standard deviations of ``x1 … x4`` (:func:`flexjoint.kernel.effect_names`;
+        validated by :func:`flexjoint.scenarios.check_effects`). The scenario's controller
+        model, plant randomization and disturbance still apply. Single link only.
 
     Returns
     -------
@@ -949,9 +960,12 @@ def simulate_batch(
         ``B`` is the broadcast length of the per-episode inputs.
     """
     from .arm.simulate import is_arm_request, simulate_arm_batch
-    from .scenarios import Scenario
+    from .scenarios import Scenario, check_effects
 
     if is_arm_request(controller, plant):  # the n-link arm (docs/arm.md): its own families, the same kernel
+        if effects is not None:
+            raise ConfigError("effects (per-episode real-machine settings) are for the single link; "
+                              "give the arm a scenario")
         return simulate_arm_batch(controller, gains, plant=plant, x0=x0, seeds=seeds, reference=reference,
                                   disturbance=disturbance, config=config, record=record, parallel=parallel,
                                   scenario=scenario)
@@ -971,13 +985,18 @@ def simulate_batch(
     seed_arr = np.atleast_1d(_check_seeds(seeds))
     if seed_arr.ndim != 1:
         raise ParameterError("seeds must be an integer or a 1-D array of integers")
+    eff_in = None if effects is None else check_effects(effects, 4, cfg.n_control)
     lengths = {len(names), g.shape[0], plants.shape[0], x0a.shape[0], seed_arr.shape[0]}
+    if eff_in is not None:
+        lengths.add(eff_in.shape[0])
     lengths.discard(1)
     if len(lengths) > 1:
         raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(lengths)}")
     B = lengths.pop() if lengths else 1
     seed_b = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
-    true_plants, model_plants, effects = scen.pack(plants, seed_b, cfg)
+    true_plants, model_plants, eff = scen.pack(plants, seed_b, cfg)
+    if eff_in is not None:
+        eff = eff_in
     variants = np.array([family.variant(n) for n in names], dtype=np.int64)
     # Families whose law reads more than its parameters (e.g. the LQR gain designed for the
     # controller's model) compute those rows here, once per distinct parameter set.
@@ -993,7 +1012,7 @@ def simulate_batch(
         x0=_rows(x0a, B, np.float64),
         seed=_rows(seed_b, B, np.uint64),
         ref=np.ascontiguousarray(ref.to_array()[None, None, :]),
-        effects=_rows(effects, B, np.float64),
+        effects=_rows(eff, B, np.float64),
     )
     n_control, spc, n_steps = cfg.n_control, cfg.steps_per_control, cfg.n_steps
     n_cols = len(PLANT_SIGNALS) + len(family.signal_names)
@@ -1024,6 +1043,7 @@ def simulate_batch(
         peak_torque=out.peak_torque, effort=out.effort, energy=out.energy,
         model_plants=np.array(np.broadcast_to(model_plants, (B, model_plants.shape[1])), order="C"),
         scenario=scen, family=family.name,
+        effects=np.array(np.broadcast_to(eff, (B, eff.shape[1])), order="C"),
     )
 
 

@@ -1,7 +1,7 @@
 """Gain, parameter and Monte Carlo sweeps (``flexjoint sweep``) on the execution layer.
 
 A sweep is a set of episodes that differ in a few named parameters — gains, FLR bounds,
-plant parameters — run through :mod:`flexjoint.execution` in this process, on a local
+plant parameters, real-machine settings — run through :mod:`flexjoint.execution` in this process, on a local
 cluster or on a Dask scheduler, with the same numbers whatever runs it.
 
 * **Grid** — ``--grid NAME=START:STOP:COUNT`` (repeatable): ``COUNT`` evenly spaced
@@ -12,14 +12,21 @@ cluster or on a Dask scheduler, with the same numbers whatever runs it.
   the ``d`` bounds in the order given.
 * **Samples** — ``--samples N`` runs every point ``N`` times; sample ``j`` of every point
   has disturbance seed ``seed + j`` (common random numbers across points).
-* **Parameter randomization** — ``--randomize PCT``: each episode's plant is drawn around
-  its nominal plant, uniform ±PCT % on ``m, l, I_l, I_m, k, mu`` (see :func:`randomize_plants`),
-  from a stream derived from the episode's seed.
+* **Parameter randomization** — ``--randomize PCT|FILE.toml``: each episode's plant is drawn
+  around its nominal plant, uniform ±PCT % on ``m, l, I_l, I_m, k, mu`` (see
+  :func:`randomize_plants`) or from the per-parameter distributions of a randomization file
+  (:meth:`flexjoint.scenarios.Randomization.from_toml`), from a stream derived from the
+  episode's seed.
 * **Fixed** — ``--fixed NAME=VALUE`` sets a parameter for every episode; parameters neither
   swept nor fixed come from ``--gains`` and ``--plant``.
 
 Names (:data:`PARAMETERS`): the flat gain names (``kp1 … kd2``, ``flr1_kp_l … flr2_kd_u``,
-``kp``, ``kd``) and the plant parameters (``g, m, l, I_l, I_m, k, mu``).
+``kp``, ``kd``), the plant parameters (``g, m, l, I_l, I_m, k, mu``) and the real-machine
+settings ``torque_limit`` (N·m), ``slew_limit`` (N·m/s), ``quantization`` (rad), ``delay``
+(whole control periods) and ``sensor_noise_x1 … sensor_noise_x4`` (the standard deviations
+of ``--sensor-noise``), which replace the ``--scenario``'s value per episode through the
+``effects`` input of :func:`flexjoint.simulate_batch`. The disturbance amplitude is one
+setting of the whole batch in the kernel and is refused (:data:`PER_BATCH`).
 
 Output (``--output FILE.parquet`` or ``FILE.csv``): one row per episode — points in order,
 each point's samples together — and the columns: every swept parameter, then every fixed
@@ -59,12 +66,14 @@ from .errors import ConfigError, ExecutionError, ParameterError
 from .execution import SCHEDULER_HELP, ChunkSizing, Executor, environment_signature
 from .plant import PLANT_FIELDS, PlantParams
 from .references import Reference
+from .scenarios import Randomization
 from .simulate import MAX_SEED, SimConfig
 
 __all__ = [
     "FORMATS",
     "MAX_EPISODES",
     "PARAMETERS",
+    "PER_BATCH",
     "RANDOMIZED",
     "RESULT_COLUMNS",
     "Bound",
@@ -111,24 +120,27 @@ class SweepParameter:
     name : str
         Column name and option name (``--grid NAME=…``).
     argument : str
-        The :func:`flexjoint.simulate_batch` argument it feeds (``gains``, ``plant``, …).
-    column : int or None
-        Its position in that argument's packed row (``GAIN_FIELDS`` / ``PLANT_FIELDS``
-        order); ``None`` for an argument that takes one number per episode.
+        The :func:`flexjoint.simulate_batch` argument it feeds (``gains``, ``plant`` or ``effects``).
+    column : int
+        Its position in that argument's packed row (``GAIN_FIELDS``, ``PLANT_FIELDS`` or
+        :func:`flexjoint.kernel.effect_names` order).
     unit : str
     description : str
     minimum : float or None
         Values must be ``>= minimum`` (``> minimum`` when ``strict``); ``None``: any finite value.
     strict : bool
+    integer : bool
+        Values must be whole numbers (``delay``, in control periods).
     """
 
     name: str
     argument: str
-    column: int | None
+    column: int
     unit: str
     description: str
     minimum: float | None = None
     strict: bool = False
+    integer: bool = False
 
     def check(self, value: Any, where: str) -> float:
         """Return ``value`` as a float allowed for this parameter, or raise :class:`ParameterError`."""
@@ -139,6 +151,8 @@ class SweepParameter:
         if self.minimum is not None and (v < self.minimum or (self.strict and v == self.minimum)):
             need = "positive" if self.strict and self.minimum == 0 else f">= {self.minimum:g}"
             raise ParameterError(f"{where}: {self.name} must be {need}, got {v!r}")
+        if self.integer and v != math.floor(v):
+            raise ParameterError(f"{where}: {self.name} must be a whole number of {self.unit}, got {v!r}")
         return v
 
 
@@ -164,13 +178,38 @@ def _plant_parameter(i: int, name: str) -> SweepParameter:
                           minimum=0.0, strict=not zero_ok)
 
 
-#: Every name a sweep can vary or fix, by name. Scenario settings (torque limit, sensor
-#: noise, delay …) join as one entry each once ``simulate_batch`` takes them, e.g.
-#: ``SweepParameter("torque_limit", "torque_limit", None, "N·m", "actuator limit", 0.0, True)``.
+#: The real-machine settings a sweep can vary or fix (``--torque-limit`` … ``--sensor-noise``):
+#: name → (unit, description, minimum, strict, integer), in the order of the packed
+#: ``effects`` row of :func:`flexjoint.simulate_batch` (:func:`flexjoint.kernel.effect_names`).
+_EFFECTS: dict[str, tuple[str, str, float, bool, bool]] = {
+    "torque_limit": ("N·m", "actuator saturation |u| <= torque_limit (--torque-limit)", 0.0, True, False),
+    "slew_limit": ("N·m/s", "slew-rate limit |du/dt| <= slew_limit (--slew-limit)", 0.0, True, False),
+    "quantization": ("rad", "encoder resolution of the measured x1, x3 (--quantization)", 0.0, False, False),
+    "delay": ("control periods", "input delay (--delay)", 0.0, False, True),
+    **{f"sensor_noise_x{k}": (unit, f"sensor noise standard deviation on the measured x{k} (--sensor-noise S{k})",
+                              0.0, False, False)
+       for k, unit in ((1, "rad"), (2, "rad/s"), (3, "rad"), (4, "rad/s"))},
+}
+#: Settings that are one value per batch in the kernel, so a sweep cannot vary them: name → why.
+PER_BATCH: dict[str, str] = dict.fromkeys(
+    ("amplitude", "disturbance_amplitude"),
+    "the disturbance (its amplitude included) is one setting of the whole batch in the simulation kernel, "
+    "not a per-episode input; run one sweep per --amplitude",
+)
+
+
+def _effect_parameter(i: int, name: str) -> SweepParameter:
+    unit, description, minimum, strict, integer = _EFFECTS[name]
+    return SweepParameter(name, "effects", i, unit, description, minimum, strict, integer)
+
+
+#: Every name a sweep can vary or fix, by name: the flat gains, the plant parameters and
+#: the real-machine settings (column of the per-episode ``effects`` of ``simulate_batch``).
 PARAMETERS: dict[str, SweepParameter] = {
     p.name: p for p in (
         *(_gain_parameter(i, n) for i, n in enumerate(GAIN_FIELDS)),
         *(_plant_parameter(i, n) for i, n in enumerate(PLANT_FIELDS)),
+        *(_effect_parameter(i, n) for i, n in enumerate(_EFFECTS)),
     )
 }
 
@@ -203,6 +242,8 @@ def _used_names(controller: str) -> tuple[str, ...]:
 
 def _parameter(name: str, controller: str, option: str) -> SweepParameter:
     known = parameters_for(controller)
+    if name in PER_BATCH:
+        raise ConfigError(f"{option}: {name} cannot be swept: {PER_BATCH[name]}")
     if name not in known:
         raise ConfigError(
             f"{option}: unknown parameter {name!r}; choose from {', '.join(known)}"
@@ -254,11 +295,40 @@ def randomize_plants(
     return Randomization.percent(pct, RANDOMIZED).draw(np.asarray(nominal, dtype=np.float64), seeds)
 
 
-def randomize_inputs(inputs: dict[str, Any], pct: float) -> dict[str, Any]:
-    """Chunk transform of a randomized sweep: replace ``plant`` by :func:`randomize_plants`."""
+def randomize_inputs(inputs: dict[str, Any], pct: float | Randomization) -> dict[str, Any]:
+    """Chunk transform of a randomized sweep: replace ``plant`` by each episode's drawn plant.
+
+    ``pct``: a percentage (:func:`randomize_plants`) or a
+    :class:`~flexjoint.scenarios.Randomization` (its :meth:`~flexjoint.scenarios.Randomization.draw`,
+    the same stream).
+    """
     out = dict(inputs)
-    out["plant"] = randomize_plants(inputs["plant"], inputs["seeds"], pct)
+    if isinstance(pct, Randomization):
+        out["plant"] = pct.draw(inputs["plant"], inputs["seeds"])
+    else:
+        out["plant"] = randomize_plants(inputs["plant"], inputs["seeds"], pct)
     return out
+
+
+def _randomization(value: Any) -> float | Randomization:
+    """``--randomize``: a percentage as a float, or a :class:`Randomization` (given or read from TOML)."""
+    if isinstance(value, Randomization):
+        return value
+    if isinstance(value, (str, Path)) and not isinstance(value, bool):
+        try:
+            value = float(str(value))
+        except ValueError:
+            return Randomization.from_toml(value)
+    pct = as_real("randomize", value)
+    if not 0.0 <= pct < 100.0:
+        raise ParameterError(f"randomize must be a percentage in [0, 100), got {pct!r}")
+    return pct
+
+
+def _randomize_label(value: float | Randomization) -> str:
+    if isinstance(value, Randomization):
+        return "randomized plant (" + ", ".join(value.spec) + ")" if value.spec else ""
+    return f"randomized plant ±{value:g} %" if value else ""
 
 
 # ------------------------------------------------------------------ definition
@@ -308,8 +378,11 @@ class SweepDefinition:
     random : int
         Number of random points (0: no random sweep).
     bounds : tuple of Bound
-    randomize : float
-        Parameter randomization, percent (0: off).
+    randomize : float, Randomization, str or Path
+        Parameter randomization: a percentage (uniform ±PCT % on :data:`RANDOMIZED`; 0:
+        off), a :class:`flexjoint.scenarios.Randomization`, or the path of a randomization
+        TOML file (:meth:`~flexjoint.scenarios.Randomization.from_toml`), as ``simulate
+        --randomize`` takes; stored as a float or a Randomization.
     samples : int
         Episodes per point.
     fixed : tuple of (str, float)
@@ -329,7 +402,7 @@ class SweepDefinition:
     grid: tuple[GridAxis, ...] = ()
     random: int = 0
     bounds: tuple[Bound, ...] = ()
-    randomize: float = 0.0
+    randomize: float | Randomization = 0.0
     samples: int = 1
     scenario: Any = None
     fixed: tuple[tuple[str, float], ...] = ()
@@ -365,14 +438,12 @@ class SweepDefinition:
         if self.seed + self.samples - 1 > MAX_SEED:
             raise ParameterError(f"seed + samples - 1 exceeds 2**63 - 1; use a smaller seed "
                                  f"(the samples use seeds seed … seed + {self.samples - 1})")
-        pct = as_real("randomize", self.randomize)
-        if not 0.0 <= pct < 100.0:
-            raise ParameterError(f"randomize must be a percentage in [0, 100), got {pct!r}")
-        object.__setattr__(self, "randomize", pct)
+        rz = _randomization(self.randomize)
+        object.__setattr__(self, "randomize", rz)
         from .scenarios import Scenario
 
         scen = Scenario.from_name(self.scenario)
-        if pct and scen.randomize is not None:
+        if rz and scen.randomize is not None:
             raise ConfigError("the scenario randomizes the plant already; drop --randomize or pick another scenario")
         object.__setattr__(self, "scenario", scen)
         self._check_names()
@@ -382,17 +453,34 @@ class SweepDefinition:
             raise ConfigError("--random N needs --bounds NAME=LO:HI for each parameter it draws")
         if self.bounds and not self.random:
             raise ConfigError("--bounds gives the box of a random sweep; add --random N (the number of points)")
+        noisy = any(self.scenario.sensor_noise) or any(
+            n.startswith("sensor_noise_") for n in self.swept) or any(
+            n.startswith("sensor_noise_") and v for n, v in self.fixed)
         if self.samples > 1 and not self.randomize and not self.disturbance.is_random \
-                and self.scenario.randomize is None and not any(self.scenario.sensor_noise):
+                and self.scenario.randomize is None and not noisy:
             raise ConfigError(
                 "--samples N repeats each point with seeds seed … seed + N - 1, which changes nothing "
-                "without --randomize or a random --disturbance (uniform)"
+                "without --randomize, a random --disturbance (uniform) or sensor noise"
             )
         if self.n_episodes > MAX_EPISODES:
             raise ConfigError(f"the sweep has {self.n_episodes:.3g} episodes, more than {MAX_EPISODES:.0e}; "
                               "split it into several sweeps")
         # Every plant the sweep can produce must be a valid plant.
-        PlantParams(**{**self.plant.to_dict(), **{n: v for n, v in self.fixed if PARAMETERS[n].argument == "plant"}})
+        known = parameters_for(self.controller)
+        PlantParams(**{**self.plant.to_dict(), **{n: v for n, v in self.fixed if known[n].argument == "plant"}})
+        self._check_delay()
+
+    def _check_delay(self) -> None:
+        """Every delay the sweep runs is shorter than the episode."""
+        n_control = self.config.n_control
+        values = [(f"--grid {a.name}", float(np.max(a.values))) for a in self.grid if a.name == "delay"]
+        values += [(f"--fixed {n}", float(v)) for n, v in self.fixed if n == "delay"]
+        for option, v in values:
+            if v >= n_control:
+                raise ConfigError(
+                    f"{option}: delay {v:g} is not shorter than the episode ({n_control} control periods of "
+                    f"{self.config.control_period:g} s); give a smaller delay or a longer --duration"
+                )
 
     def _check_names(self) -> None:
         seen: dict[str, str] = {}
@@ -414,11 +502,17 @@ class SweepDefinition:
                 raise ConfigError(f"{option}: COUNT must be a whole number >= 1, got {axis.count!r}")
             if axis.count == 1 and start != stop:
                 raise ConfigError(f"{option}: COUNT 1 needs START = STOP (got {start:g} and {stop:g})")
+            if par.integer:
+                for v in axis.values:
+                    par.check(float(v), f"{option}={start:g}:{stop:g}:{axis.count}")
         for b in self.bounds:
             if not isinstance(b, Bound):
                 raise ConfigError(f"bounds entries must be Bound, got {type(b).__name__}")
             option = f"--bounds {b.name}"
             par = claim(b.name, option)
+            if par.integer:
+                raise ConfigError(f"{option}: {b.name} takes whole numbers of {par.unit}, which a random sweep "
+                                  "(uniform draws) cannot give; sweep it with --grid")
             lo, hi = par.check(b.low, option), par.check(b.high, option)
             if not lo < hi:
                 raise ConfigError(f"{option}: needs LO < HI, got {lo:g}:{hi:g} (fix a value with --fixed)")
@@ -469,7 +563,7 @@ class SweepDefinition:
             "grid": [[a.name, a.start, a.stop, int(a.count)] for a in self.grid],
             "random": int(self.random),
             "bounds": [[b.name, b.low, b.high] for b in self.bounds],
-            "randomize": self.randomize,
+            "randomize": self.randomize if isinstance(self.randomize, float) else self.randomize.to_dict(),
             "scenario": self.scenario.to_dict(),
             "samples": int(self.samples),
             "fixed": [[n, v] for n, v in self.fixed],
@@ -506,17 +600,16 @@ class SweepSource:
         pack = controller_family(d.controller).pack
         if pack is None:  # pragma: no cover - every registered family packs its objects
             raise ConfigError(f"controller {d.controller!r} cannot be swept")
-        gains = np.array(pack(d.gains), dtype=np.float64)
-        plant = d.plant.to_array()
+        self._base: dict[str, NDArray[np.float64]] = {
+            "gains": np.array(pack(d.gains), dtype=np.float64), "plant": d.plant.to_array(),
+        }
+        if any(self.parameters[n].argument == "effects" for n in (*d.swept, *fixed)):
+            # The scenario's real-machine settings, with the swept and fixed ones replaced per episode.
+            self._base["effects"] = d.scenario.effects_row()
         for name, value in fixed.items():
             par = self.parameters[name]
-            if par.argument == "gains" and par.column is not None:
-                gains[par.column] = value
-            elif par.argument == "plant" and par.column is not None:
-                plant[par.column] = value
-        self._base: dict[str, NDArray[np.float64]] = {"gains": gains, "plant": plant}
-        self._scalars: dict[str, float] = {n: v for n, v in fixed.items()
-                                           if self.parameters[n].column is None}
+            if par.argument in self._base:
+                self._base[par.argument][par.column] = value
         varying = {self.parameters[n].argument for n in d.swept}
         if d.randomize:
             varying.add("plant")
@@ -530,7 +623,6 @@ class SweepSource:
         for arg, row in self._base.items():
             if arg not in varying:
                 self.shared[arg] = row
-        self.shared.update({k: v for k, v in self._scalars.items() if k not in varying})
 
     def __len__(self) -> int:
         return self.definition.n_episodes
@@ -559,15 +651,10 @@ class SweepSource:
         values = self.swept_values(start, stop)
         out: dict[str, Any] = {}
         for arg in self._varying:
-            rows = (np.tile(self._base[arg], (n, 1)) if arg in self._base
-                    else np.full(n, self._scalars.get(arg, np.nan)))
+            rows = np.tile(self._base[arg], (n, 1))
             for name, vals in values.items():
                 par = self.parameters[name]
-                if par.argument != arg:
-                    continue
-                if par.column is None:
-                    rows[:] = vals
-                else:
+                if par.argument == arg:
                     rows[:, par.column] = vals
             out[arg] = rows
         out["seeds"] = self.seeds(start, stop)
@@ -579,7 +666,7 @@ class SweepSource:
         rows = {arg: np.tile(base, (n, 1)) for arg, base in self._base.items()}
         for name, vals in self._at_points(np.arange(n, dtype=np.int64)).items():
             par = self.parameters[name]
-            if par.argument in rows and par.column is not None:
+            if par.argument in rows:
                 rows[par.argument][:, par.column] = vals
         return rows["gains"], rows["plant"]
 
@@ -1113,6 +1200,12 @@ def stability_grid(result: SweepResult) -> NDArray[np.float64]:
     return rho.reshape(ax0.count, ax1.count)
 
 
+def _has_delay(d: SweepDefinition) -> bool:
+    """Whether some episode of the sweep has an input delay (which the fast check does not model)."""
+    return (d.scenario.delay > 0 or any(a.name == "delay" and a.stop + a.start > 0 for a in d.grid)
+            or any(n == "delay" and v > 0 for n, v in d.fixed))
+
+
 def plot_sweep(result: SweepResult, path: str | Path | None = None) -> Any:
     """Cost map of a 2-D grid sweep with the stability boundary of the fast check.
 
@@ -1120,7 +1213,9 @@ def plot_sweep(result: SweepResult, path: str | Path | None = None) -> Any:
     any sample diverged are grey. The line is ``ρ(M) = 1`` of
     :func:`flexjoint.analysis.spectral_radius_batch` on the nominal plant (the local
     stability of the equilibrium at the reference amplitude, the simulator's
-    discretization), evaluated at every grid point.
+    discretization), evaluated at every grid point. The check is that of the loop without
+    real-machine effects; with an input delay in any episode no line is drawn (a note says
+    so), since a delay changes the loop's stability.
 
     Parameters
     ----------
@@ -1161,7 +1256,10 @@ def plot_sweep(result: SweepResult, path: str | Path | None = None) -> Any:
                       cmap=ListedColormap(["#9e9e9e"]), vmin=0.0, vmax=1.0)
     handles = [Line2D([], [], color="#9e9e9e", marker="s", ls="", label="diverged")] if bad.any() else []
     stable = rho < 1.0
-    if stable.any() and (~stable).any():
+    if _has_delay(d):
+        ax.text(0.02, 0.02, "no stability boundary: the fast check has no input delay", transform=ax.transAxes,
+                fontsize=8, color="red")
+    elif stable.any() and (~stable).any():
         ax.contour(v0, v1, np.where(np.isfinite(rho), rho, 1e3).T, levels=[1.0], colors="red", linewidths=1.5)
         handles.append(Line2D([], [], color="red", label="ρ(M) = 1: local stability boundary"))
     else:
@@ -1176,7 +1274,8 @@ def plot_sweep(result: SweepResult, path: str | Path | None = None) -> Any:
     p0, p1 = known[ax0.name], known[ax1.name]
     ax.set_xlabel(f"{ax0.name} ({p0.unit})")
     ax.set_ylabel(f"{ax1.name} ({p1.unit})")
-    dist = d.disturbance.kind + (f", randomized plant ±{d.randomize:g} %" if d.randomize else "")
+    rz = _randomize_label(d.randomize)
+    dist = d.disturbance.kind + (f", {rz}" if rz else "")
     ax.set_title(f"{d.controller}, {d.reference.kind} reference, disturbance {dist}", fontsize=9)
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
@@ -1229,37 +1328,46 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--random", type=int, default=0, metavar="N", help="N random points in the --bounds box")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI",
                    help="a parameter of the --random sweep and its range; repeatable")
-    p.add_argument("--randomize", type=float, default=0.0, metavar="PCT",
-                   help="draw each episode's plant uniformly within ±PCT %% of m, l, I_l, I_m, k, mu")
+    p.add_argument("--randomize", type=path_arg, default=None, metavar="PCT|FILE.toml",
+                   help="draw each episode's plant around its nominal plant from the episode's seed: uniform "
+                        "±PCT %% on m, l, I_l, I_m, k, mu, or per-parameter distributions in a TOML file "
+                        "(as simulate --randomize; docs/scenarios.md) (default: none)")
     p.add_argument("--samples", type=int, default=1, metavar="N",
-                   help="episodes per point (sample j has seed SEED + j; default 1)")
+                   help="episodes per point (sample j has seed SEED + j)")
     p.add_argument("--fixed", action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter for every episode (a column of the output); repeatable")
     p.add_argument("--scheduler", default=None, metavar="in-process|local:N|ADDRESS", help=SCHEDULER_HELP)
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="episodes per task (default: chosen from the measured task overhead and episode cost)")
     p.add_argument("--figure", type=path_arg, default=None, metavar="FILE.png",
-                   help="cost map of a 2-D grid sweep with the stability boundary (PNG, SVG or PDF by suffix)")
+                   help="cost map of a 2-D grid sweep with the stability boundary (PNG, SVG or PDF by suffix) "
+                        "(default: no figure)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object (summary)")
     # The simulation options of ``flexjoint simulate`` (same names, defaults and choices).
     p.add_argument("--controller", default="fuzzy-fuzzy", choices=controller_names(),
-                   help="controller (the parameters of another family are its packed names, docs/baselines.md)")
-    p.add_argument("--gains", type=path_arg, default="paper", help="'paper' or a TOML gains file")
+                   help="controller (the parameters of a family other than the paper's cascade are its packed "
+                        "names, docs/baselines.md)")
+    p.add_argument("--gains", type=path_arg, default="paper", metavar="paper|default|FILE.toml",
+                   help="base gains (parameters neither swept nor fixed): 'paper' (the paper's tuned values; "
+                        "for a classical baseline its documented defaults, as 'default') or a TOML gains file")
     p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
                    help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
     add_reference_arguments(p, switch_follows_duration=True)
     add_disturbance_arguments(p)
     add_scenario_arguments(p, randomize=False,
-                           what=" They apply to every episode of the sweep (--randomize is the sweep's own).")
+                           what=" They apply to every episode of the sweep; a setting swept or fixed by name "
+                                "(torque_limit, slew_limit, quantization, delay, sensor_noise_x1 … x4) replaces "
+                                "it per episode (--randomize is the sweep's own).")
     p.add_argument("--seed", type=int, default=0,
                    help="base seed, 0 … 2**63-1: sample j has disturbance seed SEED + j")
-    p.add_argument("--integrator", default="euler", choices=INTEGRATORS)
-    p.add_argument("--dt", type=float, default=0.005, help="Euler step, s")
+    p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
+                   help="euler (the paper's forward Euler), rk4, or exact (exact zero-order hold)")
+    p.add_argument("--dt", type=float, default=0.005, help="Euler (integration) step, s")
     p.add_argument("--control-period", type=float, default=0.05, help="control period Tc, s")
     p.add_argument("--duration", type=float, default=10.0, help="episode length, s")
     p.add_argument("--x0", type=float, nargs=4, default=None, metavar=("X1", "X2", "X3", "X4"),
-                   help="initial state (rad, rad/s, rad, rad/s)")
+                   help="initial state of every episode (rad, rad/s, rad, rad/s) (default: zero)")
 
 
 def definition_from_args(args: argparse.Namespace) -> SweepDefinition:
@@ -1290,6 +1398,7 @@ def definition_from_args(args: argparse.Namespace) -> SweepDefinition:
         raise ConfigError(f"--chunk-size must be a whole number >= 1, got {args.chunk_size}")
     from ._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
 
+    _check_scenario_options(args, [a.name for a in grid] + [b.name for b in bounds] + [n for n, _ in fixed])
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
     return SweepDefinition(
@@ -1297,10 +1406,39 @@ def definition_from_args(args: argparse.Namespace) -> SweepDefinition:
         reference=reference_from_args(args, duration=cfg.duration), disturbance=disturbance_from_args(args),
         config=cfg,
         x0=None if args.x0 is None else tuple(args.x0), seed=args.seed, grid=tuple(grid),
-        random=args.random, bounds=tuple(bounds), randomize=args.randomize, samples=args.samples,
-        scenario=scenario_from_args(args, cfg),
+        random=args.random, bounds=tuple(bounds), randomize=_randomize_arg(args.randomize), samples=args.samples,
+        scenario=scenario_from_args(argparse.Namespace(**{**vars(args), "randomize": None}), cfg),
         fixed=tuple(fixed),
     )
+
+
+#: The scenario option that sets each real-machine sweep parameter.
+_EFFECT_OPTIONS: dict[str, str] = {
+    **{n: "--" + n.replace("_", "-") for n in ("torque_limit", "slew_limit", "quantization", "delay")},
+    **{f"sensor_noise_x{k}": "--sensor-noise" for k in range(1, 5)},
+}
+
+
+def _check_scenario_options(args: argparse.Namespace, names: list[str]) -> None:
+    """Refuse a real-machine setting given both as a scenario option and swept or fixed."""
+    for name in names:
+        option = _EFFECT_OPTIONS.get(name)
+        if option is not None and getattr(args, option.lstrip("-").replace("-", "_"), None) is not None:
+            raise ConfigError(f"{name} is given twice ({option} and as a swept or fixed parameter); give it once "
+                              "(--fixed NAME=VALUE sets one value for every episode)")
+
+
+def _randomize_arg(value: str | None) -> float | Randomization:
+    """``--randomize PCT|FILE.toml`` (``None``: off), with the option named in any error."""
+    if value is None:
+        return 0.0
+    try:
+        return _randomization(value)
+    except (ConfigError, ParameterError) as exc:
+        text = " ".join(str(exc).split())
+        if text.startswith("randomize "):
+            text = "--" + text
+        raise type(exc)(text if "randomiz" in text else f"--randomize: {text}") from None
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
