@@ -31,9 +31,12 @@ from flexjoint import PlantParams, paper_preset, simulate
 from flexjoint.analysis import spectral_radius_batch
 from flexjoint.cli import build_parser, main
 from flexjoint.errors import ConfigError, ParameterError
-from flexjoint.simulate import SimConfig
+from flexjoint.kernel import effect_names
+from flexjoint.scenarios import Randomization, Scenario
+from flexjoint.simulate import SimConfig, simulate_batch
 from flexjoint.sweep import (
     PARAMETERS,
+    PER_BATCH,
     RANDOMIZED,
     GridAxis,
     SweepDefinition,
@@ -132,7 +135,16 @@ def test_randomized_plants_and_samples(tmp_path: Path, capsys: pytest.CaptureFix
     assert len(set(t["cost"][:3].tolist())) == 3  # three different plants
     for i in range(6):
         plant = _drawn_plant(int(t["seed"][i]), 20.0, PlantParams())
-        _episode(paper_preset("pd-pd").with_flat(kp1=t["kp1"][i]), t, i, plant=plant)
+        _randomized_episode(paper_preset("pd-pd").with_flat(kp1=t["kp1"][i]), t, i, plant)
+
+
+def _randomized_episode(spec: Any, table: dict[str, Any], i: int, plant: PlantParams) -> None:
+    """Row ``i`` is one episode of the drawn ``plant`` whose controller keeps the nominal model."""
+    res = simulate_batch(spec, plant=plant, seeds=int(table["seed"][i]), config=SimConfig(duration=2.0),
+                         scenario=Scenario(model_plant=PlantParams()), parallel=False)
+    assert table["cost"][i] == res.cost[0] and table["peak_torque"][i] == res.peak_torque[0]
+    # … which is what ``simulate --randomize`` runs: the scenario's randomization, drawn from the seed
+    assert not np.array_equal(res.plants[0], PlantParams().to_array())
 
 
 def test_randomize_plants_keeps_g_and_stays_in_the_band() -> None:
@@ -195,7 +207,21 @@ def test_figure_does_not_touch_the_backend(tmp_path: Path, capsys: pytest.Captur
     (["--random", "5", "--bounds", "kp1=2:1"], "LO < HI"),
     (["--random", "5", "--bounds", "kp1=1:2", "--grid", "kd1=1:2:2"], "either --grid or --random"),
     (["--samples", "3"], "changes nothing"),
-    (["--randomize", "100"], "randomize"),
+    (["--randomize", "100"], "--randomize must be a percentage"),
+    (["--randomize", "missing.toml"], "randomization file 'missing.toml' not found"),
+    (["--grid", "torque_limit=0:40:3"], "torque_limit must be positive"),
+    (["--fixed", "slew_limit=-5"], "slew_limit must be positive"),
+    (["--grid", "quantization=-0.1:0:2"], "quantization must be >= 0"),
+    (["--fixed", "sensor_noise_x2=-1"], "sensor_noise_x2 must be >= 0"),
+    (["--grid", "delay=0:3:3"], "delay must be a whole number of control periods, got 1.5"),
+    (["--fixed", "delay=0.5"], "delay must be a whole number"),
+    (["--random", "3", "--bounds", "delay=0:3"], "sweep it with --grid"),
+    (["--grid", "delay=0:40:2"], "not shorter than the episode (40 control periods"),
+    (["--grid", "amplitude=1:5:3", "--disturbance", "uniform"], "one setting of the whole batch"),
+    (["--fixed", "disturbance_amplitude=2", "--disturbance", "uniform"], "amplitude cannot be swept"),
+    (["--torque-limit", "20", "--grid", "torque_limit=10:30:2"], "torque_limit is given twice (--torque-limit"),
+    (["--sensor-noise", "0", "0", "0", "0", "--fixed", "sensor_noise_x4=0.1"], "given twice (--sensor-noise"),
+    (["--scenario", "hard", "--randomize", "10"], "randomizes the plant already"),
     (["--seed", "-1"], "seed"),
     (["--chunk-size", "0"], "chunk-size"),
     (["--format", "csv", "--output-suffix", ".parquet"], "does not match"),
@@ -356,7 +382,9 @@ def test_unreachable_scheduler_exits_2_naming_the_address(tmp_path: Path, capsys
     assert not list(tmp_path.iterdir())
 
 
-SWEEP = ["--controller", "fuzzy-fuzzy", "--grid", "kp1=20:150:12", "--grid", "kd2=2:12:5",
+# Gains, a real-machine setting swept and one fixed over a scenario option, plant randomization.
+SWEEP = ["--controller", "fuzzy-fuzzy", "--grid", "kp1=20:150:12", "--grid", "torque_limit=30:90:5",
+         "--fixed", "sensor_noise_x3=0.002", "--quantization", "0.001",
          "--randomize", "10", "--samples", "2", "--disturbance", "uniform", *FAST]
 
 
@@ -478,17 +506,158 @@ def _session(pid: int) -> int | None:
         return None
 
 
-def test_a_scenario_setting_is_one_registry_entry(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A per-episode scalar argument of simulate_batch (e.g. a future torque limit) needs one entry."""
-    import flexjoint.sweep as sweep_mod
+# ------------------------------------------------------------------ real-machine settings
+#: Each real-machine sweep parameter: (--grid value, the Scenario of one of its values).
+_SETTINGS: dict[str, tuple[str, Any]] = {
+    "torque_limit": ("10:50:3", lambda v: {"torque_limit": v}),
+    "slew_limit": ("200:2000:2", lambda v: {"slew_limit": v}),
+    "quantization": ("0:0.02:2", lambda v: {"quantization": v}),
+    "delay": ("0:1:2", lambda v: {"delay": int(v)}),
+    **{f"sensor_noise_x{k}": ("0:0.01:2", lambda v, k=k: {"sensor_noise": tuple(v if i == k else 0.0
+                                                                                  for i in range(1, 5))})
+       for k in range(1, 5)},
+}
 
-    entry = sweep_mod.SweepParameter("torque_limit", "torque_limit", None, "N·m", "actuator limit", 0.0, True)
-    monkeypatch.setitem(sweep_mod.PARAMETERS, "torque_limit", entry)
-    swept = SweepDefinition(controller="pd-pd", grid=(GridAxis("torque_limit", 10.0, 30.0, 3),), samples=1)
-    part = sweep_mod.SweepSource(swept).slice(0, 3)
-    assert np.array_equal(part["torque_limit"], [10.0, 20.0, 30.0])
-    assert swept.columns[0] == "torque_limit"
-    fixed = sweep_mod.SweepSource(SweepDefinition(controller="pd-pd", fixed=(("torque_limit", 50.0),)))
-    assert fixed.shared["torque_limit"] == 50.0 and "torque_limit" not in fixed.slice(0, 1)
-    with pytest.raises(ParameterError, match="torque_limit must be positive"):
-        SweepDefinition(controller="pd-pd", fixed=(("torque_limit", 0.0),))
+
+def test_effect_parameters_are_the_kernel_row_and_the_scenario_options() -> None:
+    row = effect_names(("x1", "x2", "x3", "x4"))
+    effects = {n: p for n, p in PARAMETERS.items() if p.argument == "effects"}
+    assert set(effects) == set(_SETTINGS)
+    for name, par in effects.items():
+        assert row[par.column] == name.replace("sensor_", ""), name  # noise_x1 …: the kernel's names
+    assert PARAMETERS["delay"].integer and not PARAMETERS["torque_limit"].integer
+    assert set(PER_BATCH) == {"amplitude", "disturbance_amplitude"}
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    dests = {a.dest for a in sub.choices["sweep"]._actions}
+    assert {"torque_limit", "slew_limit", "quantization", "delay", "sensor_noise"} <= dests
+
+
+@pytest.mark.parametrize("name", list(_SETTINGS))
+def test_each_swept_setting_is_simulate_batch_with_that_scenario(name: str, tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    grid, scenario = _SETTINGS[name]
+    noisy = name.startswith("sensor_noise")
+    out = tmp_path / "e.csv"
+    args = ["--controller", "pd-pd", "--grid", "kp1=40:80:2", "--grid", f"{name}={grid}", "--seed", "3",
+            *(["--samples", "2"] if noisy else ["--disturbance", "uniform"]), "--output", str(out), *FAST]
+    rc, _, err = _cli(args, capsys)
+    assert rc == 0, err
+    t = load_sweep(out)
+    assert list(t) == ["kp1", name, "seed", "cost", "diverged", "peak_torque"]
+    values = np.linspace(*[float(x) for x in grid.split(":")[:2]], int(grid.split(":")[2]))
+    per_point = 2 if noisy else 1
+    assert np.array_equal(t[name], np.tile(np.repeat(values, per_point), 2))
+    cfg = SimConfig(duration=2.0)
+    for i in range(len(t["cost"])):
+        scen = Scenario(**scenario(float(t[name][i])))
+        res = simulate_batch(paper_preset("pd-pd").with_flat(kp1=t["kp1"][i]), seeds=int(t["seed"][i]),
+                             config=cfg, scenario=scen, disturbance="none" if noisy else "uniform",
+                             parallel=False)
+        assert t["cost"][i] == res.cost[0] and bool(t["diverged"][i]) == bool(res.diverged[0]), (name, i)
+        assert t["peak_torque"][i] == res.peak_torque[0]
+    if name != "slew_limit":  # every setting changes the episodes (a 200 N·m/s slew limit too, checked below)
+        assert len(set(t["cost"].tolist())) > 2
+    else:
+        assert t["cost"][0] != t["cost"][1]
+
+
+def test_swept_settings_replace_the_scenario_value_and_keep_the_rest(tmp_path: Path) -> None:
+    """--scenario medium (noise, encoder, 50 N·m, ±20 % plants, uniform disturbance) with torque_limit swept."""
+    d = SweepDefinition(controller="pd-pd", grid=(GridAxis("torque_limit", 20.0, 80.0, 3),),
+                        fixed=(("sensor_noise_x2", 0.05),), scenario="medium", disturbance=Scenario.preset(
+                            "medium").disturbance, samples=2, seed=9, config=SimConfig(duration=2.0))
+    t = run_sweep(d).table
+    medium = Scenario.preset("medium")
+    for i in range(6):
+        noise = list(medium.sensor_noise)
+        noise[1] = 0.05
+        scen = medium.replace(torque_limit=float(t["torque_limit"][i]), sensor_noise=tuple(noise))
+        res = simulate_batch(paper_preset("pd-pd"), seeds=int(t["seed"][i]), config=SimConfig(duration=2.0),
+                             scenario=scen, disturbance="uniform", parallel=False)
+        assert t["cost"][i] == res.cost[0]
+        assert t["peak_torque"][i] == res.peak_torque[0] <= t["torque_limit"][i]
+
+
+def test_simulate_batch_effects_per_episode() -> None:
+    """The per-episode route: row b of ``effects`` is the scenario of episode b."""
+    cfg = SimConfig(duration=1.0)
+    scens = [Scenario(), Scenario(torque_limit=15.0, delay=1), Scenario(sensor_noise=(1e-3, 0.0, 2e-3, 0.0),
+                                                                          quantization=1e-3, slew_limit=300.0)]
+    spec = paper_preset("fuzzy-fuzzy")
+    res = simulate_batch(spec, seeds=[4, 5, 6], config=cfg, disturbance="uniform",
+                         effects=np.stack([s.effects_row() for s in scens]))
+    for b, scen in enumerate(scens):
+        one = simulate_batch(spec, seeds=4 + b, config=cfg, disturbance="uniform", scenario=scen)
+        assert res.cost[b] == one.cost[0] and res.peak_torque[b] == one.peak_torque[0]
+        assert np.array_equal(res.effects[b], scen.effects_row())
+    with pytest.raises(ParameterError, match="delay must be a whole number"):
+        simulate_batch(spec, config=cfg, effects=[np.inf, np.inf, 0.0, 0.5, 0, 0, 0, 0])
+    with pytest.raises(ParameterError, match="torque_limit must be > 0"):
+        simulate_batch(spec, config=cfg, effects=[np.nan, np.inf, 0.0, 0.0, 0, 0, 0, 0])
+    with pytest.raises(ParameterError, match="shape"):
+        simulate_batch(spec, config=cfg, effects=[1.0, 2.0])
+    with pytest.raises(ParameterError, match="batch sizes"):
+        simulate_batch(spec, seeds=[1, 2, 3], config=cfg, effects=np.tile(Scenario().effects_row(), (2, 1)))
+
+
+_RZ_TOML = "[m]\npct = 20\n[k]\nlow = 80.0\nhigh = 120.0\n[mu]\nlow = 0.0\nhigh = 0.3\n"
+
+
+def test_randomize_takes_a_toml_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rz = tmp_path / "rz.toml"
+    rz.write_text(_RZ_TOML, encoding="utf-8")
+    out = tmp_path / "rz.parquet"
+    rc, _, err = _cli(["--controller", "pd-pd", "--grid", "kp1=50:80:2", "--randomize", str(rz), "--samples", "3",
+                       "--seed", "2", "--output", str(out), *FAST], capsys)
+    assert rc == 0, err
+    t = load_sweep(out)
+    for i in range(6):
+        # the documented draw, written again: SeedSequence(seed, spawn_key=(2,)), parameters in
+        # PLANT_FIELDS order (m, k, mu): uniform ±20 % on m, uniform on k and mu
+        rng = np.random.default_rng(np.random.SeedSequence(int(t["seed"][i]), spawn_key=(2,)))
+        m0 = PlantParams().m
+        m = rng.uniform(m0 * 0.8, m0 * 1.2)
+        k = rng.uniform(80.0, 120.0)
+        mu = rng.uniform(0.0, 0.3)
+        _randomized_episode(paper_preset("pd-pd").with_flat(kp1=t["kp1"][i]), t, i, PlantParams(m=m, k=k, mu=mu))
+    assert len(set(t["cost"][:3].tolist())) == 3
+    # the same numbers as simulate --randomize FILE (the scenario's randomization)
+    res = simulate_batch(paper_preset("pd-pd").with_flat(kp1=50.0), seeds=[2, 3, 4], config=SimConfig(duration=2.0),
+                         scenario=Scenario(randomize=Randomization.from_toml(rz)))
+    assert np.array_equal(res.cost, t["cost"][:3])
+
+
+def test_effect_sweeps_are_identical_whatever_the_chunks(tmp_path: Path) -> None:
+    rz = tmp_path / "rz.toml"
+    rz.write_text(_RZ_TOML, encoding="utf-8")
+    d = SweepDefinition(controller="fuzzy-fuzzy", grid=(GridAxis("delay", 0.0, 1.0, 2), GridAxis("slew_limit",
+                        500.0, 3000.0, 3)), fixed=(("sensor_noise_x1", 0.003), ("torque_limit", 60.0)),
+                        randomize=str(rz), samples=3, disturbance=Scenario.preset("uniform").disturbance,
+                        config=SimConfig(duration=2.0))
+    files = []
+    for k, chunk in enumerate((None, 1, 7)):
+        out = tmp_path / f"c{k}.parquet"
+        run_sweep(d, out, chunk_size=chunk)
+        files.append(out.read_bytes())
+    assert files[0] == files[1] == files[2]
+
+
+def test_help_shows_every_default(capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    out = capsys.readouterr().out
+    # one entry per option: from its line "  --name …" to the next such line, joined
+    entries = {m.group(1): " ".join(m.group(0).split())
+               for m in re.finditer(r"^  (--[\w-]+)(?:.*\n)(?:(?!  -).*\n)*", out, flags=re.M)}
+    for option, default in (("--controller", "fuzzy-fuzzy"), ("--gains", "paper"), ("--plant", "paper"),
+                            ("--reference", "step"), ("--seed", "0"), ("--integrator", "euler"), ("--dt", "0.005"),
+                            ("--control-period", "0.05"), ("--duration", "10.0"), ("--x0", "zero"),
+                            ("--samples", "1"), ("--randomize", "none"), ("--random", "0"), ("--figure", "no figure")):
+        assert f"(default: {default})" in entries[option], (option, entries[option])
+    for option, text in entries.items():
+        if option not in ("--help", "--output", "--overwrite", "--no-progress", "--json"):
+            assert "default" in text, (option, text)  # every option with a value states its default
+    assert "default 1" not in out
+    assert "torque_limit" in out and "sensor_noise_x4" in out

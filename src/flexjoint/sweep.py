@@ -52,7 +52,7 @@ import math
 import os
 import time
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -293,21 +293,6 @@ def randomize_plants(
     from .scenarios import Randomization
 
     return Randomization.percent(pct, RANDOMIZED).draw(np.asarray(nominal, dtype=np.float64), seeds)
-
-
-def randomize_inputs(inputs: dict[str, Any], pct: float | Randomization) -> dict[str, Any]:
-    """Chunk transform of a randomized sweep: replace ``plant`` by each episode's drawn plant.
-
-    ``pct``: a percentage (:func:`randomize_plants`) or a
-    :class:`~flexjoint.scenarios.Randomization` (its :meth:`~flexjoint.scenarios.Randomization.draw`,
-    the same stream).
-    """
-    out = dict(inputs)
-    if isinstance(pct, Randomization):
-        out["plant"] = pct.draw(inputs["plant"], inputs["seeds"])
-    else:
-        out["plant"] = randomize_plants(inputs["plant"], inputs["seeds"], pct)
-    return out
 
 
 def _randomization(value: Any) -> float | Randomization:
@@ -611,12 +596,17 @@ class SweepSource:
             if par.argument in self._base:
                 self._base[par.argument][par.column] = value
         varying = {self.parameters[n].argument for n in d.swept}
-        if d.randomize:
-            varying.add("plant")
         self._varying = sorted(varying)
+        scenario = d.scenario
+        if d.randomize:
+            # simulate_batch draws each episode's true plant around its nominal plant (the controller keeps
+            # the nominal model), where the chunk runs: the simulator's randomization, as simulate's.
+            rz = d.randomize if isinstance(d.randomize, Randomization) else Randomization.percent(
+                d.randomize, RANDOMIZED)
+            scenario = replace(scenario, randomize=rz)
         self.shared: dict[str, Any] = {
             "controller": d.controller, "reference": d.reference, "disturbance": d.disturbance,
-            "config": d.config, "scenario": d.scenario,
+            "config": d.config, "scenario": scenario,
         }
         if d.x0 is not None:
             self.shared["x0"] = np.array(d.x0)
@@ -1092,18 +1082,13 @@ def run_sweep(
                    dynamic_ncols=True)
         try:
             if todo:
-                transform = None
-                if definition.randomize:
-                    from functools import partial
-
-                    transform = partial(randomize_inputs, pct=definition.randomize)
                 executor = scheduler if isinstance(scheduler, Executor) else Executor(scheduler)
                 own = executor is not scheduler
                 try:
                     executor.start()
                     where = str(executor)
                     stream = executor.stream(source, source.shared, outputs=_OUTPUTS, chunk_size=chunk_size,
-                                             ranges=todo, transform=transform)
+                                             ranges=todo)
                     try:
                         for chunk in stream:
                             if journal is not None:
@@ -1331,7 +1316,7 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--randomize", type=path_arg, default=None, metavar="PCT|FILE.toml",
                    help="draw each episode's plant around its nominal plant from the episode's seed: uniform "
                         "±PCT %% on m, l, I_l, I_m, k, mu, or per-parameter distributions in a TOML file "
-                        "(as simulate --randomize; docs/scenarios.md) (default: none)")
+                        "(the values simulate takes; docs/scenarios.md) (default: none)")
     p.add_argument("--samples", type=int, default=1, metavar="N",
                    help="episodes per point (sample j has seed SEED + j)")
     p.add_argument("--fixed", action="append", default=[], metavar="NAME=VALUE",
