@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("pyarrow")  # Parquet output: flexjoint[sweep]
 
@@ -598,6 +600,34 @@ def test_simulate_batch_effects_per_episode() -> None:
         simulate_batch(spec, config=cfg, effects=[1.0, 2.0])
     with pytest.raises(ParameterError, match="batch sizes"):
         simulate_batch(spec, seeds=[1, 2, 3], config=cfg, effects=np.tile(Scenario().effects_row(), (2, 1)))
+
+
+_limit = st.one_of(st.just(np.inf), st.floats(1.0, 300.0))
+_std = st.one_of(st.just(0.0), st.floats(0.0, 0.02))
+_setting = st.tuples(_limit, st.one_of(st.just(np.inf), st.floats(10.0, 5000.0)),
+                     st.one_of(st.just(0.0), st.floats(0.0, 0.02)), st.integers(0, 3), _std, _std, _std, _std)
+
+
+@settings(max_examples=25, deadline=None)
+@given(rows=st.lists(_setting, min_size=1, max_size=3), seed=st.integers(0, 2**63 - 1))
+def test_effects_rows_are_their_scenarios(rows: list[tuple[Any, ...]], seed: int) -> None:
+    """Property: episode b of a batch with ``effects`` rows is the episode of the Scenario of row b."""
+    cfg = SimConfig(duration=0.5)
+    spec = paper_preset("pd-pd")
+    seeds = [(seed + b) % 2**63 for b in range(len(rows))]
+    res = simulate_batch(spec, seeds=seeds, config=cfg, disturbance="uniform", effects=np.array(rows), parallel=False)
+    for b, (tl, sl, q, delay, *noise) in enumerate(rows):
+        scen = Scenario(torque_limit=tl, slew_limit=sl, quantization=q, delay=delay, sensor_noise=tuple(noise))
+        one = simulate_batch(spec, seeds=seeds[b], config=cfg, disturbance="uniform", scenario=scen, parallel=False)
+        assert res.cost[b] == one.cost[0] or (np.isinf(res.cost[b]) and np.isinf(one.cost[0]))
+        assert res.peak_torque[b] == one.peak_torque[0] and res.diverged[b] == one.diverged[0]
+
+
+def test_effects_are_refused_for_an_arm() -> None:
+    from flexjoint.arm import ArmParams
+
+    with pytest.raises(ConfigError, match="single link"):
+        simulate_batch("pd-pd", plant=ArmParams.from_single_link(), effects=Scenario().effects_row())
 
 
 _RZ_TOML = "[m]\npct = 20\n[k]\nlow = 80.0\nhigh = 120.0\n[mu]\nlow = 0.0\nhigh = 0.3\n"
