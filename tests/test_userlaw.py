@@ -106,3 +106,22 @@ def test_redefining_a_law_under_the_same_name_replaces_it():
     assert controller_family("test:again") is law.family is not first.family
     assert controller_names().count("test:again") == 1
     assert simulate_batch(law.spec(117.0, 29.99), seeds=[0], config=CFG).cost.shape == (1,)
+
+
+def test_a_user_law_is_tuned_like_a_builtin_one():
+    """A study over a user law's parameters: the same episodes as the built-in pd-pd over the same box."""
+    from flexjoint.tuning import SearchSpace, Study, default_space
+
+    box = {"kp1": (40.0, 110.0), "kd1": (8.0, 14.0), "kp2": (120.0, 150.0), "kd2": (8.0, 11.0)}  # mostly stable
+    mine = SearchSpace("test:cascade", box)
+    builtin = default_space("pd-pd").with_bounds(box)
+    results = []
+    for space in (mine, builtin):
+        with Study(None, space, tuner="random", budget=6, seed=3, config=CFG) as study:
+            results.append(study.run(progress=False))
+    a, b = results
+    assert a.params == b.params and np.isfinite(b.cost).any()
+    np.testing.assert_array_equal(a.cost, b.cost)
+    assert a.best_params == b.best_params and a.stable is None and b.stable is not None
+    with pytest.raises(ConfigError, match="no linearization"):
+        Study(None, mine, tuner="safe-bo", budget=6, seed=3, config=CFG).run(progress=False)

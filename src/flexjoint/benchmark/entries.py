@@ -185,6 +185,8 @@ def _family_entry(name: str) -> BenchmarkEntry:
 class _PackagedPolicy:
     """The ``learned`` row's "tuning": the policy trained by ``benchmarks/bench_rl.py`` (shipped)."""
 
+    description = "not tuned here: the PPO policy shipped with flexjoint (trained by benchmarks/bench_rl.py)"
+
     def tune(self, context: Any) -> Any:
         from ..rl.law import LearnedSpec
 

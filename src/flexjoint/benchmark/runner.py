@@ -392,10 +392,12 @@ def _tune(entries: Sequence[BenchmarkEntry], opts: BenchmarkOptions, study_dir: 
                             directory=study_dir / e.name.replace("/", "__"), progress=opts.progress,
                             disturbance=Disturbance("uniform"), config=SimConfig())
         ctx.directory.mkdir(parents=True, exist_ok=True)
-        log(f"[benchmark] tuning {e.name} ({type(e.tuning).__name__}) …")
+        # a tuning object may say in words what it does (``description``); else its class name
+        note = getattr(e.tuning, "description", None) or f"tuned by {type(e.tuning).__name__}"
+        log(f"[benchmark] {e.name}: {note} …")
         spec = e.tuning.tune(ctx)
         state.tuned[e.name] = spec
-        state.info[e.name] = {"tuners": {}, "note": f"tuned by {type(e.tuning).__name__}"}
+        state.info[e.name] = {"tuners": {}, "note": note}
     initial = state.ready()
     n = len(state.waiting) + len(initial)
     log(f"[benchmark] tuning {n} studies ({opts.stage_budget} episodes per stage, "

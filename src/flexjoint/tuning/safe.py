@@ -525,6 +525,16 @@ class SafeBOTuner(Tuner):
         # flexjoint.arm.tuning.ArmSearchSpace.stability_check) certifies its candidates itself.
         self._space_check = getattr(space, "stability_check", None)
         if self._space_check is None:
+            from ..baselines import BASELINES
+            from ..controllers import CASCADE
+            from ..families import controller_family
+
+            family = controller_family(space.controller)
+            if family is not CASCADE and family.name not in BASELINES:
+                raise ConfigError(
+                    f"safe-bo runs only gain sets the stability analysis certifies, and {space.controller} "
+                    "has no linearization in it; tune it with another tuner (random, tpe, cmaes, de)"
+                )
             # Family-aware (classical baselines, docs/baselines.md): the free parameters' columns in the
             # family's packed layout; is_stable_batch passes non-cascade controllers to
             # flexjoint.analysis.family_spectral_radius_batch.

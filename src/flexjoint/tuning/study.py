@@ -670,9 +670,19 @@ class StudyResult:
 def _stability(
     space: SearchSpace, gains: NDArray[np.float64], cfg: SimConfig, plant: PlantParams, ref: Reference
 ) -> NDArray[np.bool_] | None:
-    """``is_stable_batch`` of the analysis module (both maps), or ``None`` if it is not installed."""
+    """``is_stable_batch`` of the analysis module (both maps), or ``None`` where there is none.
+
+    ``None`` for a controller family the analysis has no linearization of (a user law).
+    """
     if gains.shape[0] == 0:
         return np.zeros(0, dtype=np.bool_)
+    from ..baselines import BASELINES
+    from ..controllers import CASCADE
+    from ..families import controller_family
+
+    family = controller_family(space.controller)
+    if family is not CASCADE and family.name not in BASELINES:
+        return None
     try:
         from ..analysis import is_stable_batch
     except ImportError:  # pragma: no cover - analysis is part of the package
