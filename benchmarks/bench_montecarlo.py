@@ -2,8 +2,11 @@
 
 Target: 10 000 randomized episodes per controller in at most 1 s on the 2 cores.
 
-What is timed, for each of the paper's cascaded controllers with its published gains
-(fuzzy-fuzzy, fuzzy-pd, pd-fuzzy, pd-pd; 10 s episodes = 2000 Euler steps, step reference):
+What is timed, for every controller of ``flexjoint benchmark``'s registry — the paper's five
+with their published gains, the classical baselines (lqr, feedback-linearization, composite)
+with their default parameters, the shipped learned policy — (10 s episodes = 2000 Euler
+steps, step reference; ``single-pd``'s published gains diverge, so its episodes stop early and
+its time says little):
 
 1. ``randomized`` — ``monte_carlo({name: spec}, "randomized", episodes=N)``: N episodes, each
    on its own plant drawn ±20 % on ``m, l, I_l, I_m, k, mu`` from its seed (the draws, the
@@ -35,16 +38,27 @@ from pathlib import Path
 
 import numba
 
-from flexjoint import paper_preset
+from flexjoint.benchmark import benchmark_entries
 from flexjoint.robustness import monte_carlo
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 1.0
-CONTROLLERS = ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy", "pd-pd")
 
 
-def _time(name: str, scenario: str, n: int, repeat: int) -> dict[str, float]:
-    spec = paper_preset(name)
+def _specs() -> dict[str, object]:
+    """Every benchmark row's untuned controller: the published gains, else the defaults."""
+    out: dict[str, object] = {}
+    for entry in benchmark_entries():
+        if entry.available() is not None or entry.name != entry.controller:
+            continue  # a row that cannot run here (missing extra), or a variant of another row
+        make = entry.published or entry.default
+        if make is not None:
+            out[entry.name] = make()
+    return out
+
+
+def _time(name: str, spec: object, scenario: str, n: int, repeat: int) -> dict[str, float]:
+    monte_carlo({name: spec}, scenario, episodes=16, seed=1)  # compile / load this family's kernel first
     best: dict[str, float] = {}
     for _ in range(repeat):
         c0, t0 = time.process_time(), time.perf_counter()
@@ -64,19 +78,18 @@ def main() -> None:
     args = ap.parse_args()
     n = args.episodes or (1000 if args.quick else 10_000)
     cores = numba.get_num_threads()
-    monte_carlo({"warm": paper_preset("pd-pd")}, "randomized", episodes=16)  # compile / load the cache
     rows = []
     print(f"{n} episodes per controller, {cores} threads, load average {os.getloadavg()[0]:.1f} "
           f"(the machine is shared: wall time grows with the load; CPU time / {cores} is the idle estimate)")
     print(f"{'controller':<12} {'scenario':<11} {'wall s':>8} {'CPU s':>8} {'CPU/cores s':>12} {'failures':>9}")
-    for name in CONTROLLERS:
+    for name, spec in _specs().items():
         for scenario in ("randomized", "nominal", "medium"):
-            m = _time(name, scenario, n, args.repeat)
+            m = _time(name, spec, scenario, n, args.repeat)
             idle = m["cpu_s"] / cores
             rows.append({"controller": name, "scenario": scenario, "episodes": n, **m, "idle_estimate_s": idle})
             print(f"{name:<12} {scenario:<11} {m['wall_s']:8.3f} {m['cpu_s']:8.3f} {idle:12.3f} "
                   f"{100 * m['failure_rate']:8.1f}%")
-    rand = [r for r in rows if r["scenario"] == "randomized"]
+    rand = [r for r in rows if r["scenario"] == "randomized" and r["controller"] != "single-pd"]
     worst_idle = max(r["idle_estimate_s"] for r in rand)
     worst_wall = max(r["wall_s"] for r in rand)
     ratio = max(r["wall_s"] / next(q["wall_s"] for q in rows if q["controller"] == r["controller"]

@@ -110,11 +110,17 @@ def learned_law(
         n_in = int(params[off])
         n_out = int(params[off + 1])
         off += 2
+        # row by row of the weight matrix (contiguous, vectorizable); each output still sums
+        # its inputs in order i = 0, 1, … and adds the bias last
         for j in range(n_out):
-            acc = 0.0
-            for i in range(n_in):
-                acc += z[i] * params[off + i * n_out + j]
-            acc += params[off + n_in * n_out + j]
+            z2[j] = 0.0
+        for i in range(n_in):
+            zi = z[i]
+            row = off + i * n_out
+            for j in range(n_out):
+                z2[j] += zi * params[row + j]
+        for j in range(n_out):
+            acc = z2[j] + params[off + n_in * n_out + j]
             if k < n_layers - 1:
                 acc = max(acc, 0.0) if relu else math.tanh(acc)
             z2[j] = acc
