@@ -235,13 +235,14 @@ def add_scenario_arguments(p: argparse.ArgumentParser, *, what: str = "", random
     g.add_argument("--model-plant", type=path_arg, default=None, metavar="paper|FILE.toml",
                    help="the controller's own plant model (model mismatch): 'paper' or a TOML file in the "
                         "--plant layout (any of g, m, l, I_l, I_m, k, mu; missing keys take the paper's "
-                        "values, unknown keys are an error) (default: the scenario's, the simulated "
-                        "plant's nominal parameters)")
+                        "values, unknown keys are an error); for an arm 'two-link' or a file with an [arm] "
+                        "table (default: the scenario's, the simulated plant's nominal parameters)")
     if randomize:
         g.add_argument("--randomize", default=None, metavar="PCT|FILE.toml",
                        help="draw each episode's true plant around the nominal one: uniform ±PCT %% on m, l, "
                             "I_l, I_m, k, mu, or per-parameter distributions in a TOML file; the controller "
-                            "keeps the nominal model (default: the scenario's, none)")
+                            "keeps the nominal model; an arm draws every link's value, percentages only "
+                            "(docs/arm.md) (default: the scenario's, none)")
 
 
 def _naming(option: str, call: Any, *args: Any) -> Any:
@@ -257,7 +258,7 @@ def _naming(option: str, call: Any, *args: Any) -> Any:
         raise type(exc)(f"{option}: {text}") from None
 
 
-def scenario_from_args(args: argparse.Namespace, config: Any = None) -> Any:
+def scenario_from_args(args: argparse.Namespace, config: Any = None, *, model_loader: Any = None) -> Any:
     """The :class:`~flexjoint.scenarios.Scenario` the real-machine options describe.
 
     Parameters
@@ -266,6 +267,9 @@ def scenario_from_args(args: argparse.Namespace, config: Any = None) -> Any:
         Parsed options of :func:`add_scenario_arguments`.
     config : SimConfig, optional
         The episode's time grid: a ``--delay`` must be shorter than the episode.
+    model_loader : callable, optional
+        Reads ``--model-plant`` (default :func:`flexjoint.plant.load_plant`; an n-link arm's
+        run passes :func:`flexjoint.arm.params.load_arm`).
 
     Returns
     -------
@@ -290,7 +294,7 @@ def scenario_from_args(args: argparse.Namespace, config: Any = None) -> Any:
     if args.sensor_noise is not None:
         changes["sensor_noise"] = tuple(args.sensor_noise)
     if args.model_plant is not None:
-        changes["model_plant"] = _naming("--model-plant", load_plant, args.model_plant)
+        changes["model_plant"] = _naming("--model-plant", model_loader or load_plant, args.model_plant)
         changes["model_scale"] = None
     if isinstance(getattr(args, "randomize", None), str):  # the group's --randomize (sweep has its own)
         changes["randomize"] = _naming("--randomize", Randomization.from_name, args.randomize)

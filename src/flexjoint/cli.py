@@ -31,7 +31,8 @@ DOCS = {
                 "docs/conventions.md; JSON keys: docs/method.md §8.",
     "analyze": "The analyses and their derivation: docs/method.md §6 and docs/stability.md; JSON keys: "
                "docs/method.md §8.",
-    "tune": "The paper's tuning protocol: docs/method.md §5; tuners, studies, seeds: docs/tuning.md.",
+    "tune": "The paper's tuning protocol: docs/method.md §5; tuners, studies, seeds: docs/tuning.md; "
+            "tuning an n-link arm (--plant two-link): docs/arm.md.",
     "app": "The bench, its controls and what each view shows: docs/app.md; simulation conventions: "
            "docs/method.md §2.",
     "reproduce": "What the run computes and writes (figures, tables, the paper's printed numbers side by "
@@ -293,7 +294,8 @@ def _add_tune(sub: Any) -> None:
     from .tuning.cli import add_tune_arguments, run_tune
 
     p = sub.add_parser("tune", help="tune a controller (resumable study)",
-                       description="Tune a controller in a persistent, resumable study.",
+                       description="Tune a controller in a persistent, resumable study: the single link, or "
+                                   "every joint of an n-link arm with --plant two-link or an [arm] file.",
                        formatter_class=DefaultsHelpFormatter, epilog=DOCS["tune"])
     add_tune_arguments(p)
     p.set_defaults(func=run_tune)

@@ -30,12 +30,14 @@ from typing import Any
 from .._validate import as_real, read_toml_file
 from ..errors import ConfigError, FlexjointError, ParameterError
 from .control import ArmGains, load_arm_gains
-from .params import ARM_PRESETS, load_arm
+from .params import ARM_PRESETS, ArmParams, load_arm
 
 __all__ = [
     "METRIC_KEYS",
     "arm_gains_from_args",
     "arm_references_from_args",
+    "arm_scenario_from_args",
+    "arm_tune_inputs",
     "is_arm_plant",
     "run_arm_analyze",
     "run_arm_simulate",
@@ -128,6 +130,44 @@ def _per_joint(traj: Any) -> dict[str, Any]:
     return out
 
 
+def arm_scenario_from_args(args: argparse.Namespace, config: Any, n: int) -> Any:
+    """The real-machine scenario of an arm run (``--model-plant`` an arm of ``n`` links)."""
+    from .._cliargs import scenario_from_args
+
+    scenario = scenario_from_args(args, config, model_loader=load_arm)
+    model = scenario.model_plant
+    if model is not None and model.n != n:
+        raise ParameterError(f"--model-plant {str(args.model_plant)!r} has {model.n} links, the arm of "
+                             f"{str(args.plant)!r} has {n}")
+    return scenario
+
+
+def arm_tune_inputs(args: argparse.Namespace) -> tuple[Any, ArmParams, tuple[Any, ...], Any]:
+    """``(search space, arm, per-joint references, scenario)`` of ``flexjoint tune --plant ARM``.
+
+    The space is :func:`~flexjoint.arm.tuning.arm_default_space` (or ``--space FILE.toml`` with
+    per-joint names, the other gains in their default box); ``--fix-gains`` fixes every joint's
+    ``kp1, kd1, kp2, kd2`` from an arm gains file (``paper``: the preset's default gains), the
+    FLR bounds of a fuzzy controller stay free (16-D for fuzzy-fuzzy on two links).
+    """
+    from ..simulate import SimConfig
+    from ..tuning.space import STAGE1_GAINS
+    from .tuning import ArmSearchSpace, arm_default_space, arm_parameters
+
+    arm = load_arm(args.plant)
+    n = arm.n
+    controller = args.controller
+    arm_parameters(controller, n)  # an arm controller, else one clear line
+    space = (ArmSearchSpace.from_toml(args.space, controller, n) if args.space
+             else arm_default_space(controller, n))
+    if args.fix_gains is not None:
+        fixed = arm_gains_from_args(args.fix_gains, "pd-pd", args.plant, n).flat()
+        stage1 = {k: v for k, v in fixed.items() if k.rsplit("_j", 1)[0] in STAGE1_GAINS}
+        space = space.fix(stage1)
+    cfg = SimConfig(integrator=args.integrator)
+    return space, arm, arm_references_from_args(args, n, cfg.duration), arm_scenario_from_args(args, cfg, n)
+
+
 def run_arm_simulate(args: argparse.Namespace) -> int:
     """``flexjoint simulate`` for an arm (``--plant`` an arm preset or ``[arm]`` file)."""
     from .._cliargs import disturbance_from_args
@@ -139,17 +179,20 @@ def run_arm_simulate(args: argparse.Namespace) -> int:
     arm = load_arm(args.plant)
     n = arm.n
     gains = arm_gains_from_args(args.gains, args.controller, args.plant, n)
-    dist = disturbance_from_args(args)
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
+    scenario = arm_scenario_from_args(args, cfg, n)
+    dist = disturbance_from_args(args, scenario)
     refs = arm_references_from_args(args, n, cfg.duration)
     x0 = x0_from_args(args.x0, 4 * n, f"q, qdot, theta, thetadot of each of the {n} joints")
-    traj = simulate_arm(gains, plant=arm, reference=refs, disturbance=dist, seed=args.seed, x0=x0, config=cfg)
+    traj = simulate_arm(gains, plant=arm, reference=refs, disturbance=dist, seed=args.seed, x0=x0, config=cfg,
+                        scenario=scenario)
     out = OutputSet(args.output, SIMULATE_FILES, info={"command": "simulate"}).prepare() if args.output else None
     result: dict[str, Any] = _per_joint(traj)
     result.update({
         "controller": gains.name, "plant": str(args.plant), "n_joints": n, "reference": args.reference,
-        "targets": [r.amplitude for r in refs], "disturbance": args.disturbance, "seed": args.seed,
+        "targets": [r.amplitude for r in refs], "disturbance": dist.kind, "seed": args.seed,
+        "scenario": scenario.to_dict(),
     })
     if out is not None:
         from ..plots import write_figure

@@ -35,8 +35,11 @@ and slew-rate limits on every motor, the four sensor-noise levels on every joint
 ``q, q̇, θ, θ̇`` (``effects`` row :func:`flexjoint.kernel.effect_names` of
 :func:`arm_state_names`), quantization on every measured ``q_i`` and ``θ_i``, the input delay
 on every torque. The controller's model is ``model_plant`` (an :class:`ArmParams` of ``n``
-links). Plant randomization and ``model_scale`` name single-link parameters and are refused
-for the arm; per-episode arms are given as a sequence of :class:`ArmParams`.
+links) or the nominal arm scaled by ``model_scale``; ``randomize`` draws each episode's true
+arm from its seed (:func:`arm_randomize`, percentages only). Their single-link names stand for
+every link's value (:data:`ARM_SCENARIO_FIELDS`: ``m → m_i``, ``l → l_i`` and ``lc_i``,
+``I_l → I_i``, ``I_m → J_i``, ``k → K_i``, ``mu → B_i``, ``g → g``). Per-episode arms may
+also be given as a sequence of :class:`ArmParams`.
 """
 
 from __future__ import annotations
@@ -68,17 +71,20 @@ from ..simulate import (
 )
 from .control import ARM_SIGNALS, N_JOINT_GAINS, ArmGains, arm_controller_mode
 from .kernel import arm_controller_family, arm_plant_family
-from .params import ArmParams
+from .params import ARM_FIELDS, ArmParams
 
 __all__ = [
     "ARM_DISTURBANCE_BASES",
     "ARM_PLANT_SIGNALS",
+    "ARM_SCENARIO_FIELDS",
     "ARM_STATE_BASES",
     "ArmBatchResult",
     "ArmTrajectory",
     "arm_control_signal_names",
     "arm_default_targets",
     "arm_disturbance_names",
+    "arm_model_scale",
+    "arm_randomize",
     "arm_references",
     "arm_state_names",
     "combine_joint_metrics",
@@ -469,30 +475,105 @@ def _arm_effects(scen: Any, n: int) -> NDArray[np.float64]:
     return np.concatenate([fixed, np.repeat(noise, n)])[None, :]
 
 
-def _arm_scenario(scen: Any, plants: NDArray[np.float64], n: int, cfg: SimConfig) -> tuple[
-        NDArray[np.float64], NDArray[np.float64]]:
-    """``(controller models, effects)`` of a scenario for an ``n``-link arm (see the module docstring)."""
+#: The arm fields a single-link parameter name stands for in a scenario's ``model_scale`` and
+#: ``randomize`` (every link's value; ``l`` scales a link's length and its centre-of-mass distance).
+ARM_SCENARIO_FIELDS: dict[str, tuple[str, ...]] = {
+    "g": ("g",), "m": ("m",), "l": ("l", "lc"), "I_l": ("I",), "I_m": ("J",), "k": ("K",), "mu": ("B",),
+}
+
+
+def _columns(name: str, n: int) -> list[list[int]]:
+    """Packed columns of ``name`` (a single-link parameter name): one list per drawn value."""
+    if name == "g":
+        return [[1]]
+    blocks = [ARM_FIELDS.index(f) for f in ARM_SCENARIO_FIELDS[name]]
+    return [[2 + f * n + i for f in blocks] for i in range(n)]
+
+
+def arm_model_scale(plants: NDArray[np.float64], scale: Mapping[str, float], n: int) -> NDArray[np.float64]:
+    """The controller's model of a ``model_scale`` scenario: the nominal arms with every link's value scaled.
+
+    ``scale`` maps single-link names (``m``, ``l``, ``I_l``, ``I_m``, ``k``, ``mu``, ``g``) to
+    factors; :data:`ARM_SCENARIO_FIELDS` says which arm fields each one scales.
+    """
+    model = np.array(plants, dtype=np.float64, copy=True)
+    for name, factor in scale.items():
+        for cols in _columns(name, n):
+            model[:, cols] *= factor
+    return model
+
+
+def arm_randomize(
+    plants: NDArray[np.float64], randomize: Any, seeds: NDArray[np.int64], n: int,
+) -> NDArray[np.float64]:
+    """Each episode's true arm drawn around the nominal arm (``Scenario.randomize`` for an arm).
+
+    Every link's value of a randomized parameter gets its own factor ``c = 1 + f (2 r − 1)``,
+    uniform in ``[1 − f, 1 + f]`` for ``±100 f`` %, with ``r`` the next double of episode
+    ``b``'s stream ``Generator(PCG64(SeedSequence(seeds[b], spawn_key=(2,))))`` (the single
+    link's plant stream): parameter by parameter in ``g, m, l, I_l, I_m, k, mu`` order, link
+    by link; ``l`` scales a link's length and centre-of-mass distance by one factor (so
+    ``lc ≤ l`` holds). Only percentages apply to an arm: absolute bounds (``uniform``,
+    ``normal``) name one link's value.
+
+    Returns
+    -------
+    ndarray, shape (B, 2 + 7 n)
+        One packed arm per seed.
+    """
+    from ..plant import PLANT_FIELDS
+    from ..scenarios import draw_plants
+
+    absolute = [k for k, v in randomize.spec.items() if v[0] != "pct"]
+    if absolute:
+        raise ConfigError(
+            f"an arm's plant randomization takes percentages (--randomize PCT, or 'pct = P' tables); "
+            f"{', '.join(absolute)} {'has' if len(absolute) == 1 else 'have'} absolute bounds, which name one "
+            "link's value"
+        )
+    sd = np.atleast_1d(np.asarray(seeds, dtype=np.int64))
+    B = sd.shape[0]
+    nominal = np.ascontiguousarray(np.broadcast_to(plants, (B, plants.shape[1])), dtype=np.float64)
+    groups: list[list[int]] = []
+    spread: list[float] = []
+    for name in PLANT_FIELDS:
+        entry = randomize.spec.get(name)
+        if entry is None:
+            continue
+        for cols in _columns(name, n):
+            groups.append(cols)
+            spread.append(entry[1] / 100.0)
+    out = nominal.copy()
+    if not groups:
+        return out
+    f = np.array(spread)
+    rows = np.zeros((B, f.size, 3))
+    rows[:, :, 0] = 1.0  # uniform (scenarios._UNIFORM) on [0, 1]: r itself
+    rows[:, :, 2] = 1.0
+    r = draw_plants(np.zeros((B, f.size)), rows, sd.astype(np.uint64))
+    factors = 1.0 + f[None, :] * (2.0 * r - 1.0)
+    for j, cols in enumerate(groups):
+        out[:, cols] *= factors[:, j:j + 1]
+    return out
+
+
+def _arm_scenario(scen: Any, plants: NDArray[np.float64], n: int, cfg: SimConfig, seeds: NDArray[np.int64]) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(true plants, controller models, effects)`` of a scenario for an ``n``-link arm (module docstring)."""
     if scen.delay >= cfg.n_control:
         raise ParameterError(f"--delay {scen.delay} is not shorter than the episode ({cfg.n_control} control periods)")
-    if scen.randomize is not None:
-        raise ConfigError(
-            f"scenario {scen.name!r} randomizes single-link parameters, which an arm does not have; "
-            "give one ArmParams per episode instead (simulate_batch(plant=[...]))"
-        )
-    if scen.model_scale:
-        raise ConfigError(
-            f"scenario {scen.name!r} scales single-link parameters (model_scale), which an arm does not have; "
-            "give the controller's model as model_plant=ArmParams(...)"
-        )
-    if scen.model_plant is None:
-        model = plants
-    elif isinstance(scen.model_plant, ArmParams):
+    if scen.model_plant is not None:
+        if not isinstance(scen.model_plant, ArmParams):
+            raise ConfigError("the controller's model of an arm must be ArmParams, got PlantParams")
         if scen.model_plant.n != n:
             raise ParameterError(f"the controller's model has {scen.model_plant.n} links, the arm {n}")
         model = scen.model_plant.to_array()[None, :]
+    elif scen.model_scale:
+        model = arm_model_scale(plants, scen.model_scale, n)
     else:
-        raise ConfigError("the controller's model of an arm must be ArmParams, got PlantParams")
-    return model, _arm_effects(scen, n)
+        model = plants
+    true = plants if scen.randomize is None else arm_randomize(plants, scen.randomize, seeds, n)
+    return true, model, _arm_effects(scen, n)
 
 
 def simulate_arm_batch(
@@ -556,7 +637,7 @@ def simulate_arm_batch(
         raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(lengths)}")
     B = lengths.pop() if lengths else 1
     seed_b = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
-    model_plants, effects = _arm_scenario(scen, plants, n, cfg)
+    plants, model_plants, effects = _arm_scenario(scen, plants, n, cfg, seed_b)
     variants = np.array([arm_controller_mode(c) for c in names], dtype=np.int64)
     names_b = tuple(names) if len(names) == B else tuple(names * B)
     inp = EpisodeInputs(

@@ -269,6 +269,47 @@ class ArmSearchSpace(SearchSpace):
         return ok
 
 
+    # ------------------------------------------------- study hooks (flexjoint.tuning.study)
+    def make_objective(self, *, plant: Any = None, reference: Any = "step", **kwargs: Any) -> ArmObjective:
+        """The study objective of this space: an :class:`ArmObjective` (``plant`` an :class:`ArmParams`).
+
+        :class:`flexjoint.tuning.Study` builds its objective through this hook, so a study of an
+        arm space simulates the arm; ``kwargs`` are the other :class:`ArmObjective` arguments.
+        """
+        if not isinstance(plant, ArmParams):
+            raise ConfigError(
+                f"a study of an arm search space needs an ArmParams plant of {self.n} links, got "
+                f"{type(plant).__name__} (flexjoint tune: --plant two-link or a file with an [arm] table)"
+            )
+        return ArmObjective(self, plant=plant, reference=reference, **kwargs)
+
+    def study_stability(self, gains: NDArray[np.float64], config: Mapping[str, Any]) -> NDArray[np.bool_]:
+        """Per stored episode of a study, whether its linearized loop is stable.
+
+        ``config`` is the study's stored objective settings (:meth:`ArmObjective.to_dict`):
+        the arm's batch spectral-radius test (:func:`~flexjoint.arm.analysis.arm_is_stable_batch`)
+        of the simulator's map at the set point of the stored references, for the stored arm
+        and time grid (as :func:`run_arm_study`).
+        """
+        from ..references import Reference
+        from .analysis import arm_is_stable_batch
+        from .simulate import arm_default_targets
+
+        rows = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+        if rows.shape[0] == 0:
+            return np.zeros(0, dtype=np.bool_)
+        arm = ArmParams.from_mapping(config["plant"]["arm"], where="the study's arm")
+        refs = [Reference.from_mapping(r) for r in config["reference"]]
+        sp = (tuple(r.amplitude for r in refs) if all(r.kind == "step" for r in refs)
+              else arm_default_targets(arm.n))
+        sim_kw: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in config["sim"].items()}
+        cfg = SimConfig(**sim_kw)
+        return np.asarray(arm_is_stable_batch(
+            self.controller, rows, arm, sp, cfg.discretization, control_period=cfg.control_period, dt=cfg.dt,
+            e_domain=cfg.e_domain, de_domain=cfg.de_domain,
+        ), dtype=np.bool_)
+
+
 #: Angles (rad) each relative joint takes in :func:`sweep_configurations`: every 45°.
 SWEEP_ANGLES: tuple[float, ...] = tuple(k * math.pi / 4 for k in range(-4, 4))
 
@@ -338,18 +379,24 @@ class ArmObjective(Objective):
     space : ArmSearchSpace
     plant : ArmParams
         The arm (``n`` links, as the space).
-    disturbance : str or Disturbance
+    disturbance : str, Disturbance or None
+        ``None``: the scenario's, else none.
     reference : str, Reference or one per joint
         As for the arm's :func:`~flexjoint.simulate.simulate_batch` (``"step"``: joint 1 to
         1.0 rad, the others to 0.5 rad).
     config : SimConfig, optional
     penalty : float, optional
         Finite value told for a diverged episode, rad (default ``50 rad × n_control``).
+    scenario, statistic, cvar_level
+        As for :class:`~flexjoint.tuning.Objective`: real-machine effects per joint
+        (``docs/arm.md``, "Real-machine effects"; plant randomization draws each repeat's arm
+        from its seed), and how the repeats are scored.
     """
 
     def __init__(
-        self, space: ArmSearchSpace, *, plant: ArmParams, disturbance: str | Disturbance = "none",
+        self, space: ArmSearchSpace, *, plant: ArmParams, disturbance: str | Disturbance | None = "none",
         reference: Any = "step", config: SimConfig | None = None, penalty: float | None = None,
+        scenario: Any = None, statistic: str = "mean", cvar_level: float = 0.95,
     ) -> None:
         from .simulate import arm_references
 
@@ -357,21 +404,32 @@ class ArmObjective(Objective):
             raise ConfigError(f"an arm objective needs an ArmSearchSpace, got {type(space).__name__}")
         if not isinstance(plant, ArmParams) or plant.n != space.n:
             raise ConfigError(f"the objective of a {space.n}-joint space needs an ArmParams of {space.n} links")
-        super().__init__(space, disturbance=disturbance, config=config, penalty=penalty)
+        super().__init__(space, disturbance=disturbance, config=config, penalty=penalty, scenario=scenario,
+                         statistic=statistic, cvar_level=cvar_level)
+        model = self.scenario.model_plant
+        if model is not None and not (isinstance(model, ArmParams) and model.n == plant.n):
+            raise ConfigError(f"the controller's model of a {plant.n}-link arm must be an arm of {plant.n} links "
+                              "(--model-plant two-link or a file with an [arm] table)")
         self.plant = plant  # type: ignore[assignment]
         self.reference = arm_references(reference, plant.n)  # type: ignore[assignment]
 
     def to_dict(self) -> dict[str, Any]:
-        """Everything that changes the costs, as JSON-safe data."""
+        """Everything that changes the costs, as JSON-safe data (the plant as ``{"arm": …}``)."""
         from .simulate import _reference_dict
 
-        return {
+        out: dict[str, Any] = {
             "disturbance": self.disturbance.to_dict(),
             "reference": [_reference_dict(r) for r in self.reference],  # type: ignore[attr-defined]
             "sim": self.config.to_dict(),
             "plant": {"arm": self.plant.to_dict()},
             "penalty": self.penalty,
         }
+        if not self._ideal:  # as Objective.to_dict: only when they differ from the ideal machine and the mean
+            out["scenario"] = self.scenario.to_dict()
+        if self.statistic != "mean":
+            out["statistic"] = self.statistic
+            out["cvar_level"] = self.cvar_level
+        return out
 
     @property
     def set_point(self) -> tuple[float, ...]:

@@ -11,7 +11,9 @@ and standard error), ``episodes, unstable_episodes, wall_time_s`` (and more keys
 (exit status 2 in the main CLI), including ``--export`` / ``--gains-out`` paths that are the
 study file (or its companions), an input file or each other, refused before anything runs.
 Ctrl-C saves everything, prints ``interrupted; rerun the same command to resume``
-on standard error and returns 130.
+on standard error and returns 130. ``--plant two-link`` (or a file with an ``[arm]`` table)
+tunes an n-link arm's per-joint gains in the same resumable study (docs/arm.md, "Tuning
+from the command line"); ``--gains-out`` then writes an arm gains file.
 """
 
 from __future__ import annotations
@@ -53,8 +55,13 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--integrator", default="euler", choices=INTEGRATORS,
                    help="integrator of the episodes (the paper's: euler); with 'exact' a safe "
                         "tuner certifies on the exact zero-order-hold map")
-    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|FILE.toml",
-                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu")
+    p.add_argument("--plant", type=path_arg, default="paper", metavar="paper|two-link|FILE.toml",
+                   help="plant parameters: 'paper' or a TOML file of g, m, l, I_l, I_m, k, mu; or an n-link "
+                        "arm: 'two-link' or a TOML file with an [arm] table, tuned over every joint's gains "
+                        "(per-joint names kp1_j1 ...; pd-pd on two links is 8-D; docs/arm.md)")
+    p.add_argument("--targets", type=float, nargs="+", default=None, metavar="Q",
+                   help="arm: step height (or sine/square amplitude) of each joint, rad, and the set point "
+                        "of the stability check (default: 1.0 for joint 1, 0.5 for the others)")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
                    help="episodes averaged per parameter set")
     p.add_argument("--noise", default=None, choices=NOISE_MODES,
@@ -72,7 +79,9 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                    help="search-space file: [bounds] name = [lo, hi], [fixed] name = value "
                         "(default: the controller's box of docs/tuning.md)")
     p.add_argument("--fix-gains", type=path_arg, default=None, metavar="paper|FILE.toml",
-                   help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper) (default: none fixed)")
+                   help="fix kp1, kd1, kp2, kd2 from a gains file (stage 2 of the paper); for an arm every "
+                        "joint's, from an arm gains file ('paper': the arm preset's default gains), so "
+                        "fuzzy-fuzzy on two links tunes its 16 FLR bounds (default: none fixed)")
     p.add_argument("--export", type=path_arg, default=None, metavar="CSV",
                    help="write every episode to a CSV file (the same bytes for the same command) "
                         "(default: no file)")
@@ -126,6 +135,8 @@ def _check_output_paths(args: argparse.Namespace) -> None:
     symbolic link), the ``--space``, ``--fix-gains`` or ``--plant`` file, or the other
     output. Paths are compared after resolving symbolic links, and by inode when both exist.
     """
+    from ..arm.params import ARM_PRESETS
+
     outputs = [(f"--{n.replace('_', '-')}", getattr(args, n)) for n in ("export", "gains_out")
                if getattr(args, n, None) is not None]
     study = str(args.study)
@@ -133,7 +144,8 @@ def _check_output_paths(args: argparse.Namespace) -> None:
     study_names += [(os.path.realpath(study) + sfx, what) for sfx, what in _STUDY_FILES]
     inputs = [(flag, getattr(args, attr, None)) for flag, attr in
               (("--space", "space"), ("--fix-gains", "fix_gains"), ("--plant", "plant"))]
-    inputs = [(f, v) for f, v in inputs if v is not None and not (f != "--space" and v == "paper")]
+    presets = ("paper", *ARM_PRESETS)  # names, not files
+    inputs = [(f, v) for f, v in inputs if v is not None and not (f != "--space" and v in presets)]
     for flag, target in outputs:
         for name, what in study_names:
             if _same_file(target, name):
@@ -149,6 +161,7 @@ def run_tune(args: argparse.Namespace) -> int:
     """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
     from .._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
     from .._output import OutputFiles
+    from ..arm.cli import arm_tune_inputs, is_arm_plant
     from ..controllers import load_gains
     from ..plant import load_plant
     from ..simulate import SimConfig
@@ -159,17 +172,25 @@ def run_tune(args: argparse.Namespace) -> int:
         raise ConfigError("--export-timing adds columns to the --export file; give --export CSV too")
     _check_output_paths(args)
     controller = args.controller
-    space = (SearchSpace.from_toml(args.space, controller) if args.space
-             else default_space(controller))
-    if args.fix_gains is not None:
-        if not set(STAGE1_GAINS) <= set(controller_parameters(controller)):
-            raise ConfigError(f"--fix-gains fixes kp1, kd1, kp2, kd2; {controller} has none of them")
-        spec = load_gains(args.fix_gains, "pd-pd")
-        space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
-    plant = load_plant(args.plant)
-    scenario = scenario_from_args(args, SimConfig())
+    plant: Any
+    ref: Any
+    if is_arm_plant(args.plant):  # an n-link arm: per-joint gains (flexjoint.arm.cli)
+        space, plant, ref, scenario = arm_tune_inputs(args)
+    else:
+        if args.targets is not None:
+            raise ConfigError("--targets sets the joints of an arm; give --plant two-link or an [arm] file, "
+                              "or use --ref-amplitude for the single link")
+        space = (SearchSpace.from_toml(args.space, controller) if args.space
+                 else default_space(controller))
+        if args.fix_gains is not None:
+            if not set(STAGE1_GAINS) <= set(controller_parameters(controller)):
+                raise ConfigError(f"--fix-gains fixes kp1, kd1, kp2, kd2; {controller} has none of them")
+            spec = load_gains(args.fix_gains, "pd-pd")
+            space = space.fix({n: v for n, v in spec.flat().items() if n in STAGE1_GAINS})
+        plant = load_plant(args.plant)
+        scenario = scenario_from_args(args, SimConfig())
+        ref = reference_from_args(args)
     dist = disturbance_from_args(args, scenario)
-    ref = reference_from_args(args)
     if args.statistic != "cvar" and args.cvar_level is not None:
         raise ConfigError("--cvar-level sets the level of --statistic cvar; add --statistic cvar or drop it")
     cvar_level = 0.95 if args.cvar_level is None else args.cvar_level

@@ -227,6 +227,15 @@ class Objective:
                                  f"({self.config.n_control} control periods)")
 
     @property
+    def set_point(self) -> float | tuple[float, ...]:
+        """The set point a stability check linearizes at: the step's amplitude (else 1 rad).
+
+        An arm's objective gives one angle per joint (:class:`flexjoint.arm.tuning.ArmObjective`).
+        """
+        ref = self.reference
+        return float(ref.amplitude) if ref.kind == "step" else 1.0
+
+    @property
     def robust(self) -> bool:
         """Whether episodes run a real-machine scenario or a statistic other than the mean."""
         return not (self._ideal and self.statistic == "mean")

@@ -641,8 +641,10 @@ class StudyResult:
     def summary(self) -> str:
         """A few readable lines."""
         state = "interrupted" if self.interrupted else "done"
+        joints = getattr(self.space, "n", None)  # an n-link arm's space
+        what = self.controller if joints is None else f"{self.controller} on a {joints}-link arm ({self.space.dim}-D)"
         lines = [
-            f"study {self.path or '(in memory)'}: {self.controller}, tuner {self.tuner}, seed {self.seed}"
+            f"study {self.path or '(in memory)'}: {what}, tuner {self.tuner}, seed {self.seed}"
             f" — {self.episodes}/{self.budget} episodes ({state})",
         ]
         rec = self.recommendation
@@ -880,15 +882,36 @@ def _read_trials(conn: sqlite3.Connection, where: str) -> _Trials:
     return t
 
 
+def _space_from_dict(data: Mapping[str, Any]) -> SearchSpace:
+    """The stored search space: an n-link arm's (it records ``n``) or the single link's."""
+    if isinstance(data, Mapping) and "n" in data:
+        from ..arm.tuning import ArmSearchSpace
+
+        return ArmSearchSpace.from_dict(data)
+    return SearchSpace.from_dict(data)
+
+
+def _plant_label(config: Mapping[str, Any]) -> str:
+    """How messages name a stored objective's plant: the single link or an n-link arm."""
+    plant = config.get("plant")
+    if isinstance(plant, Mapping) and isinstance(plant.get("arm"), Mapping):
+        m = plant["arm"].get("m")
+        return f"a {len(m)}-link arm" if isinstance(m, list) else "an arm"
+    return "the single link"
+
+
 def _build_result(
     d: Mapping[str, Any], trials: _Trials, n: int, *, path: str | None, interrupted: bool,
     stability: bool = True,
 ) -> StudyResult:
-    space = SearchSpace.from_dict(d["space"])
+    space = _space_from_dict(d["space"])
     cfg = d["config"]
     params = tuple(trials.params[:n])
     stable: NDArray[np.bool_] | None = None
-    if stability:
+    own_check = getattr(space, "study_stability", None)  # plant-family hook (the arm's space)
+    if stability and callable(own_check):
+        stable = np.asarray(own_check(space.gains_array(list(params)), cfg), dtype=np.bool_)
+    elif stability:
         sim_kw: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["sim"].items()}
         sim = SimConfig(**sim_kw)
         stable = _stability(
@@ -964,6 +987,11 @@ class Study:
         Passed to :class:`~flexjoint.tuning.objective.Objective` (``disturbance=None``:
         the scenario's, else none). A scenario (real-machine effects, plant
         randomization) and a statistic other than the mean are stored with the study.
+        A search space that brings its own objective (``space.make_objective``: the n-link
+        arm's :class:`~flexjoint.arm.tuning.ArmSearchSpace`, with an
+        :class:`~flexjoint.arm.ArmParams` ``plant`` and per-joint references) is studied on
+        its plant; the study file records the plant (a study of another plant is refused),
+        and the stored episodes' stability is the space's own check (``space.study_stability``).
     repeats : int
         Episodes averaged per parameter set (``R``).
     noise : {"fresh", "common"}
@@ -1002,7 +1030,7 @@ class Study:
         disturbance: str | Disturbance | None = None,
         reference: str | Reference = "step",
         config: SimConfig | None = None,
-        plant: PlantParams | None = None,
+        plant: Any = None,
         penalty: float | None = None,
         repeats: int = 1,
         noise: str = "fresh",
@@ -1038,10 +1066,18 @@ class Study:
         self.repeats = int(repeats)
         self.noise = noise
         self.tuner_name = tuner
-        self.objective = Objective(
-            space, disturbance=disturbance, reference=reference, config=config, plant=plant,
+        # Plant-family hook: a space that brings its own objective (the arm's) simulates its plant.
+        make_objective = getattr(space, "make_objective", None)
+        if plant is not None and not isinstance(plant, PlantParams) and not callable(make_objective):
+            raise ConfigError(
+                f"the search space of {space.controller} is the single link's; a {type(plant).__name__} plant "
+                "needs its own space (an n-link arm: flexjoint.arm.tuning.arm_default_space)"
+            )
+        settings: dict[str, Any] = dict(
+            disturbance=disturbance, reference=reference, config=config, plant=plant,
             penalty=penalty, scenario=scenario, statistic=statistic, cvar_level=cvar_level,
         )
+        self.objective = make_objective(**settings) if callable(make_objective) else Objective(space, **settings)
         # Validate the tuner name and options now (cheap), normalizing the options.
         probe = make_tuner(tuner, space, tuner_seed(self.seed), self.budget, tuner_options)
         self.tuner_options: dict[str, Any] = json.loads(_dumps(probe.options))
@@ -1062,10 +1098,14 @@ class Study:
     # ------------------------------------------------------------- opening
     def _config_dict(self) -> dict[str, Any]:
         cfg = {**self.objective.to_dict(), "repeats": self.repeats, "noise": self.noise}
-        ref = dict(cfg["reference"])
-        if not math.isfinite(ref["switch_time"]):  # strict JSON: a step that never switches is null
-            ref["switch_time"] = None
-        cfg["reference"] = ref
+        def strict(ref: Mapping[str, Any]) -> dict[str, Any]:
+            out = dict(ref)
+            if out["switch_time"] is not None and not math.isfinite(out["switch_time"]):
+                out["switch_time"] = None  # strict JSON: a step that never switches is null
+            return out
+
+        refs = cfg["reference"]  # one reference, or one per joint (an arm)
+        cfg["reference"] = [strict(r) for r in refs] if isinstance(refs, list) else strict(refs)
         return cfg
 
     def _real_path(self, path: Path) -> Path:
@@ -1256,6 +1296,12 @@ class Study:
             raise StudyError(f"cannot create study in {self._where} (SQLite: {exc})") from None
 
     def _compare(self, stored: Mapping[str, Any], mine: Mapping[str, Any]) -> None:
+        theirs, ours = _plant_label(stored["config"]), _plant_label(mine["config"])
+        if theirs != ours:
+            raise StudyError(
+                f"study {self._where} was made for {theirs}, not {ours}; rerun with its --plant to resume, "
+                f"or use {self.elsewhere}"
+            )
         labels = {
             "controller": "controller", "tuner": "tuner", "seed": "seed",
             "space": "search space", "tuner_options": "tuner options",
@@ -1384,9 +1430,8 @@ class Study:
                            self.tuner_options)
         bind = getattr(tuner, "bind", None)
         if callable(bind):  # tuners that certify stability check the study's own plant
-            ref = self.objective.reference
             bind(plant=self.objective.plant, config=self.objective.config,
-                 set_point=ref.amplitude if ref.kind == "step" else 1.0,
+                 set_point=self.objective.set_point,
                  noisy=self.objective.disturbance.is_random and self.noise == "fresh")
         interrupted = False
         bar = None
