@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from arm_reference import Arm, episode
 from flexjoint import ControllerSpec, Disturbance, Reference, SimConfig, paper_preset, simulate, simulate_batch
@@ -197,12 +199,90 @@ def test_quantized_measurement_moves_the_arm_to_the_grid():
     assert np.max(np.abs(coarse.states - exact.states)) > 1e-3
 
 
-def test_scenarios_that_name_single_link_parameters_are_refused():
+def numpy_arm_draw(arm: ArmParams, seed: int, pct: dict[str, float]) -> ArmParams:
+    """The documented arm randomization, written again with NumPy's own generator.
+
+    Parameter by parameter in g, m, l, I_l, I_m, k, mu order, link by link, one double r of
+    Generator(PCG64(SeedSequence(seed, spawn_key=(2,)))) each, factor 1 + f (2 r - 1);
+    l scales l and lc together.
+    """
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(2,))))
+    fields = {"m": ("m",), "l": ("l", "lc"), "I_l": ("I",), "I_m": ("J",), "k": ("K",), "mu": ("B",)}
+    values = {f: list(getattr(arm, f)) for f in ARM_FIELDS}
+    g = arm.g
+    for name in ("g", "m", "l", "I_l", "I_m", "k", "mu"):
+        if name not in pct:
+            continue
+        f = pct[name] / 100.0
+        if name == "g":
+            g *= 1.0 + f * (2.0 * rng.random() - 1.0)
+            continue
+        for i in range(arm.n):
+            c = 1.0 + f * (2.0 * rng.random() - 1.0)
+            for field in fields[name]:
+                values[field][i] *= c
+    return ArmParams(g=g, **{k: tuple(v) for k, v in values.items()})
+
+
+def test_randomized_arm_draws_every_link_from_the_episode_plant_stream():
+    from flexjoint.scenarios import Randomization
+
     g = ArmGains.preset("pd-pd")
-    with pytest.raises(ConfigError, match="randomizes single-link"):
-        simulate_batch(g, plant=TWO, scenario="randomized")
-    with pytest.raises(ConfigError, match="model_scale"):
-        simulate_batch(g, plant=TWO, scenario="mismatch")
+    seeds = np.array([0, 7, 2**62 + 5])
+    res = simulate_batch(g, plant=TWO, seeds=seeds, config=SHORT, scenario="randomized")  # ±20 % on six names
+    pct = dict.fromkeys(("m", "l", "I_l", "I_m", "k", "mu"), 20.0)
+    drawn = [numpy_arm_draw(TWO, int(s), pct) for s in seeds]
+    np.testing.assert_allclose(res.plants, np.stack([a.to_array() for a in drawn]), rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(res.model_plants, np.broadcast_to(TWO.to_array(), res.model_plants.shape))
+    assert len({tuple(r) for r in res.plants}) == 3 and not np.array_equal(res.plants[0], TWO.to_array())
+    # the episode is the nominal-model episode of the drawn arm
+    one = simulate_batch(g, plant=[ArmParams.from_array(r) for r in res.plants], seeds=seeds, config=SHORT,
+                         scenario=Scenario(model_plant=TWO))
+    np.testing.assert_array_equal(res.cost, one.cost)
+    # g and one parameter: only those move, g drawn first
+    only = simulate_batch(g, plant=TWO, seeds=3, config=SHORT,
+                          scenario=Scenario(randomize=Randomization({"g": ("pct", 10.0), "k": ("pct", 5.0)})))
+    np.testing.assert_allclose(only.plants[0], numpy_arm_draw(TWO, 3, {"g": 10.0, "k": 5.0}).to_array(),
+                               rtol=1e-15, atol=0)
+    with pytest.raises(ConfigError, match="percentages"):
+        simulate_batch(g, plant=TWO, scenario=Scenario(randomize=Randomization({"k": ("uniform", 90.0, 110.0)})))
+
+
+@settings(max_examples=40, deadline=None)
+@given(pct=st.floats(0.0, 99.0), seed=st.integers(0, 2**63 - 1), n=st.integers(1, 4))
+def test_randomized_arms_stay_in_their_box_and_physical(pct, seed, n):
+    from flexjoint.arm.simulate import arm_randomize
+    from flexjoint.scenarios import Randomization
+
+    arm = ArmParams.stack(*[ArmParams.from_single_link()] * n)
+    nominal = arm.to_array()[None, :]
+    out = arm_randomize(nominal, Randomization.percent(pct), np.array([seed, seed]), n)
+    np.testing.assert_array_equal(out[0], out[1])  # one stream per seed
+    f = pct / 100.0
+    ratio = out[0] / nominal[0]
+    assert np.all(ratio[2:] >= (1.0 - f) * (1 - 1e-15)) and np.all(ratio[2:] <= (1.0 + f) * (1 + 1e-15))
+    assert out[0][0] == n and out[0][1] == arm.g  # g is not in the percentage's names
+    drawn = ArmParams.from_array(out[0])  # lc <= l and every value positive
+    np.testing.assert_array_equal(np.array(drawn.lc) / np.array(drawn.l), np.array(arm.lc) / np.array(arm.l))
+
+
+def test_model_scale_scales_every_link_of_the_controllers_model():
+    g = ArmGains.preset("fuzzy-fuzzy")
+    res = simulate_batch(g, plant=TWO, config=SHORT, scenario="mismatch")  # m 1.2, I_l 0.8, I_m 1.2, k 0.8
+    model = TWO.replace(m=tuple(1.2 * v for v in TWO.m), I=tuple(0.8 * v for v in TWO.I),
+                        J=tuple(1.2 * v for v in TWO.J), K=tuple(0.8 * v for v in TWO.K))
+    np.testing.assert_array_equal(res.model_plants[0], model.to_array())
+    np.testing.assert_array_equal(res.plants[0], TWO.to_array())
+    same = simulate_batch(g, plant=TWO, config=SHORT, scenario=Scenario(model_plant=model))
+    np.testing.assert_array_equal(res.cost, same.cost)
+    assert res.cost[0] != simulate_batch(g, plant=TWO, config=SHORT).cost[0]
+    lengths = simulate_batch(g, plant=TWO, config=SHORT, scenario=Scenario(model_scale={"l": 0.5}))
+    half = TWO.replace(l=tuple(0.5 * v for v in TWO.l), lc=tuple(0.5 * v for v in TWO.lc))
+    np.testing.assert_array_equal(lengths.model_plants[0], half.to_array())
+
+
+def test_scenarios_with_a_model_of_the_wrong_plant_are_refused():
+    g = ArmGains.preset("pd-pd")
     with pytest.raises(ParameterError, match="model has 1 links"):
         simulate_batch(g, plant=TWO, scenario=Scenario(model_plant=ArmParams.from_single_link()))
     from flexjoint import PlantParams

@@ -134,7 +134,13 @@ def arm_scenario_from_args(args: argparse.Namespace, config: Any, n: int) -> Any
     """The real-machine scenario of an arm run (``--model-plant`` an arm of ``n`` links)."""
     from .._cliargs import scenario_from_args
 
-    scenario = scenario_from_args(args, config, model_loader=load_arm)
+    def load_model(source: Any) -> ArmParams:
+        if str(source) == "paper":
+            raise ConfigError("'paper' is the single link's plant; the model of an arm is 'two-link' or a file "
+                              "with an [arm] table")
+        return load_arm(source)
+
+    scenario = scenario_from_args(args, config, model_loader=load_model)
     model = scenario.model_plant
     if model is not None and model.n != n:
         raise ParameterError(f"--model-plant {str(args.model_plant)!r} has {model.n} links, the arm of "
