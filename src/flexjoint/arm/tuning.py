@@ -16,7 +16,12 @@
   e.g. ``de``'s generations), the episodes run in one kernel call, the tuner is told the
   penalized costs; every episode's loop is also checked with the arm's spectral-radius test
   so that :attr:`ArmStudyResult.unstable_episodes` counts the episodes that diverged or
-  whose linearized loop is unstable. Arm studies are not written to a study file.
+  whose linearized loop is unstable.
+* Resumable arm studies: :class:`flexjoint.tuning.Study` takes an :class:`ArmSearchSpace` and
+  an :class:`~flexjoint.arm.ArmParams` plant (``flexjoint tune --plant two-link``); it builds its
+  objective through :meth:`ArmSearchSpace.make_objective` and checks the stored episodes with
+  :meth:`ArmSearchSpace.study_stability`, so it runs the same episodes as :func:`run_arm_study`
+  and writes them to its SQLite file.
 """
 
 from __future__ import annotations

@@ -551,7 +551,7 @@ class StudyResult:
         return float(self.tuner_time.sum())
 
     def gains(self) -> NDArray[np.float64]:
-        """Packed gains of every episode, shape ``(N, 14)``."""
+        """Packed gains of every episode, shape ``(N, P)`` (14 for the paper's controllers, 12 n for an arm)."""
         return self.space.gains_array(list(self.params))
 
     def to_dict(self, history: bool = False) -> dict[str, Any]:
