@@ -182,6 +182,32 @@ def _check_seed(value: Any) -> int:
     return out
 
 
+def _initial_states(x0: ArrayLike | None, nx: int, what: str) -> NDArray[np.float64]:
+    """Initial states as rows of ``nx`` finite floats (zeros when ``None``); ``what`` names the input."""
+    x0a = np.zeros((1, nx)) if x0 is None else np.atleast_2d(_as_float_array("x0", x0))
+    if x0a.ndim != 2 or x0a.shape[1] != nx:
+        raise ParameterError(f"{what} must have shape ({nx},) or (B, {nx}), got {x0a.shape}")
+    if not np.all(np.isfinite(x0a)):
+        raise ParameterError("x0 must be finite")
+    return x0a
+
+
+def _seed_rows(seeds: ArrayLike) -> NDArray[np.int64]:
+    """Episode seeds as a 1-D array (one seed, or one per episode), validated."""
+    seed_arr = np.atleast_1d(_check_seeds(seeds))
+    if seed_arr.ndim != 1:
+        raise ParameterError("seeds must be an integer or a 1-D array of integers")
+    return seed_arr
+
+
+def _batch_size(*lengths: int) -> int:
+    """The batch size per-episode inputs of these lengths broadcast to (1 broadcasts)."""
+    sizes = set(lengths) - {1}
+    if len(sizes) > 1:
+        raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(sizes)}")
+    return sizes.pop() if sizes else 1
+
+
 def _check_seeds(seeds: ArrayLike) -> NDArray[np.int64]:
     """Disturbance seeds as ``int64``, every value checked before any conversion.
 
@@ -977,22 +1003,11 @@ def simulate_batch(
     dist = Disturbance.from_name(disturbance)
     family, names, g = _specs_to_family(controller, gains)  # type: ignore[arg-type]
     plants = _plants_array(plant)  # type: ignore[arg-type]
-    x0a = np.zeros((1, 4)) if x0 is None else np.atleast_2d(_as_float_array("x0", x0))
-    if x0a.ndim != 2 or x0a.shape[1] != 4:
-        raise ParameterError(f"x0 must have shape (4,) or (B, 4), got {x0a.shape}")
-    if not np.all(np.isfinite(x0a)):
-        raise ParameterError("x0 must be finite")
-    seed_arr = np.atleast_1d(_check_seeds(seeds))
-    if seed_arr.ndim != 1:
-        raise ParameterError("seeds must be an integer or a 1-D array of integers")
+    x0a = _initial_states(x0, 4, "x0")
+    seed_arr = _seed_rows(seeds)
     eff_in = None if effects is None else check_effects(effects, 4, cfg.n_control)
-    lengths = {len(names), g.shape[0], plants.shape[0], x0a.shape[0], seed_arr.shape[0]}
-    if eff_in is not None:
-        lengths.add(eff_in.shape[0])
-    lengths.discard(1)
-    if len(lengths) > 1:
-        raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(lengths)}")
-    B = lengths.pop() if lengths else 1
+    B = _batch_size(len(names), g.shape[0], plants.shape[0], x0a.shape[0], seed_arr.shape[0],
+                    *(() if eff_in is None else (eff_in.shape[0],)))
     seed_b = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
     true_plants, model_plants, eff = scen.pack(plants, seed_b, cfg)
     if eff_in is not None:

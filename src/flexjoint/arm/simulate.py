@@ -65,9 +65,11 @@ from ..simulate import (
     SimConfig,
     Trajectory,
     _as_float_array,
-    _check_seeds,
+    _batch_size,
+    _initial_states,
     _rows,
     _run_threaded,
+    _seed_rows,
 )
 from .control import ARM_SIGNALS, N_JOINT_GAINS, ArmGains, arm_controller_mode
 from .kernel import arm_controller_family, arm_plant_family
@@ -623,19 +625,9 @@ def simulate_arm_batch(
     names, g = _arm_gains(controller, gains, n)
     refs = arm_references(reference, n)
     nx = 4 * n
-    x0a = np.zeros((1, nx)) if x0 is None else np.atleast_2d(_as_float_array("x0", x0))
-    if x0a.ndim != 2 or x0a.shape[1] != nx:
-        raise ParameterError(f"x0 of a {n}-link arm must have shape ({nx},) or (B, {nx}), got {x0a.shape}")
-    if not np.all(np.isfinite(x0a)):
-        raise ParameterError("x0 must be finite")
-    seed_arr = np.atleast_1d(_check_seeds(seeds))
-    if seed_arr.ndim != 1:
-        raise ParameterError("seeds must be an integer or a 1-D array of integers")
-    lengths = {len(names), g.shape[0], plants.shape[0], x0a.shape[0], seed_arr.shape[0]}
-    lengths.discard(1)
-    if len(lengths) > 1:
-        raise ParameterError(f"per-episode inputs have incompatible batch sizes {sorted(lengths)}")
-    B = lengths.pop() if lengths else 1
+    x0a = _initial_states(x0, nx, f"x0 of a {n}-link arm")
+    seed_arr = _seed_rows(seeds)
+    B = _batch_size(len(names), g.shape[0], plants.shape[0], x0a.shape[0], seed_arr.shape[0])
     seed_b = np.array(np.broadcast_to(seed_arr, (B,)), dtype=np.int64, order="C")
     plants, model_plants, effects = _arm_scenario(scen, plants, n, cfg, seed_b)
     variants = np.array([arm_controller_mode(c) for c in names], dtype=np.int64)
