@@ -9,6 +9,7 @@ arm kernels compile once per process; the studies are short (a few episodes).
 from __future__ import annotations
 
 import json
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,28 @@ def test_extending_the_budget_equals_the_longer_study(tmp_path, capsys, tuner):
     assert csv_a == csv_b and a["episodes"] == b["episodes"] == 25
     assert a["diverged_episodes"] == b["diverged_episodes"] and a["best_cost"] == b["best_cost"]
     assert len(csv_a.decode().splitlines()) == 26 and "kp1_j1" in csv_a.decode().splitlines()[0]
+
+
+def _stored_tuner_options(study: Path) -> dict:
+    with sqlite3.connect(study) as conn:  # the study row (flexjoint.tuning.study's file layout)
+        return json.loads(conn.execute("SELECT tuner_options FROM study").fetchone()[0])
+
+
+def test_the_arm_spaces_safe_bo_horizon_is_stored_and_an_explicit_one_wins(tmp_path, capsys, safe_study):
+    study, _ = safe_study
+    assert _stored_tuner_options(study)["horizon"] == 500  # the 8-D arm box's, not the default 150
+    args = ["--controller", "pd-pd", "--study", str(study), "--budget", "6", "--seed", "3"]
+    err = fail(capsys, [*TUNE, *args, "--tuner-option", "horizon=150"])
+    assert "another tuner options (different horizon)" in err
+    assert main([*TUNE, *args, "--tuner-option", "horizon=500"]) == 0  # the same study: nothing to run
+    capsys.readouterr()
+    short = tmp_path / "h150.db"
+    assert main([*TUNE, "--controller", "pd-pd", "--study", str(short), "--budget", "1", "--tuner-option",
+                 "horizon=150"]) == 0
+    assert _stored_tuner_options(short)["horizon"] == 150
+    single = tmp_path / "single.db"
+    assert main(["tune", "--controller", "pd-pd", "--study", str(single), "--budget", "1", "--no-progress"]) == 0
+    assert _stored_tuner_options(single)["horizon"] == 150
 
 
 def test_gains_out_is_an_arm_gains_file_that_simulate_reads(tmp_path, capsys, safe_study):

@@ -15,6 +15,7 @@ from flexjoint import SimConfig, simulate
 from flexjoint.arm import ArmGains, ArmParams
 from flexjoint.arm.analysis import arm_spectral_radius_batch
 from flexjoint.arm.tuning import (
+    ARM_SAFE_BO_HORIZON,
     SWEEP_ANGLES,
     ArmObjective,
     ArmSearchSpace,
@@ -25,6 +26,8 @@ from flexjoint.arm.tuning import (
     sweep_configurations,
 )
 from flexjoint.errors import ConfigError
+from flexjoint.tuning import default_space
+from flexjoint.tuning.safe import SafeBOTuner
 from flexjoint.tuning.tuners import make_tuner
 
 TWO = ArmParams.preset("two-link")
@@ -117,6 +120,34 @@ def test_safe_bo_asks_only_certified_arm_gains():
         assert space.stability_check(space.to_vector(p)[None, :], 0.05, plant=TWO, set_point=(1.0, 0.5))[0]
         tuner.tell(p, 6.0)
     assert tuner.rejected > 0  # the arm's check turned candidates down
+
+
+def test_the_space_sets_safe_bos_horizon_unless_the_option_is_given():
+    pd2 = arm_default_space("pd-pd", 2)
+    assert ARM_SAFE_BO_HORIZON == 500 and pd2.safe_bo_horizon == 500
+    assert arm_flr_space("fuzzy-fuzzy", ArmGains.preset("pd-pd")).safe_bo_horizon == 500
+    single = SafeBOTuner.defaults["horizon"]
+    assert single == 150 and not hasattr(default_space("pd-pd"), "safe_bo_horizon")
+    assert arm_default_space("pd-pd", 1).safe_bo_horizon == single  # 4-D: the single link's
+    few = pd2.fix(dict.fromkeys(pd2.names[:4], 10.0))
+    assert few.dim == 4 and few.safe_bo_horizon == single
+
+    def asks(space: ArmSearchSpace, options: dict) -> tuple[int, int, list[dict[str, float]]]:
+        tuner = make_tuner("safe-bo", space, seed=1, budget=20, options={"n_init": 2, **options})
+        tuner.bind(plant=TWO, config=SimConfig(), set_point=(1.0, 0.5))
+        out = []
+        for k in range(4):
+            p = tuner.ask()
+            out.append(p)
+            tuner.tell(p, 6.0 + float(np.sum(space.to_vector(p))) / 100.0 + k)
+        return tuner.options["horizon"], tuner._engine.budget, out
+
+    h, engine, own = asks(pd2, {})
+    assert h == engine == 500
+    assert asks(pd2, {"horizon": 500})[2] == own  # the space's value is the option's
+    h, engine, short = asks(pd2, {"horizon": 150})  # an explicit option wins
+    assert h == engine == 150 and short != own
+    assert make_tuner("safe-bo", default_space("pd-pd"), 0, 10).options["horizon"] == single
 
 
 def test_objective_is_the_simulated_cost():

@@ -46,6 +46,7 @@ from .control import JOINT_GAIN_FIELDS, N_JOINT_GAINS, ArmGains, arm_controller_
 from .params import ArmParams
 
 __all__ = [
+    "ARM_SAFE_BO_HORIZON",
     "ArmObjective",
     "ArmSearchSpace",
     "ArmStudyResult",
@@ -77,6 +78,13 @@ def _base_name(name: str) -> str:
 
 def _ordered(names: Sequence[str] | Mapping[str, Any], n: int) -> list[str]:
     return [k for k in arm_gain_names(n) if k in names]
+
+
+#: ``safe-bo``'s horizon on arm search spaces of more than four free parameters
+#: (:attr:`ArmSearchSpace.safe_bo_horizon`).
+ARM_SAFE_BO_HORIZON: int = 500
+#: ``safe-bo``'s default horizon (the single link's, kept by arm spaces of at most four free parameters).
+_SINGLE_LINK_SAFE_BO_HORIZON: int = 150
 
 
 @dataclass(frozen=True)
@@ -144,6 +152,19 @@ class ArmSearchSpace(SearchSpace):
         fixed = {k: as_real(f"fixed value of {k}", self.fixed[k]) for k in _ordered(self.fixed, self.n)}
         object.__setattr__(self, "bounds", bounds)
         object.__setattr__(self, "fixed", fixed)
+
+    @property
+    def safe_bo_horizon(self) -> int:
+        """Episodes over which ``safe-bo`` narrows its local search on this space (its ``horizon``).
+
+        :data:`ARM_SAFE_BO_HORIZON` (500) for more than four free parameters, else the
+        single link's 150 (its 4-D first stage; a one-link arm's pd-pd box is tuned as the
+        single link's). On the two-link arm's 8-D pd-pd box the default 150 leaves two of
+        five seeds about 20 % above the large-budget DE reference after 500 episodes, 500
+        brings every seed within 5 % (docs/arm.md, "Tuning from the command line"). An
+        explicit ``horizon`` tuner option wins; the value used is stored with the study.
+        """
+        return ARM_SAFE_BO_HORIZON if self.dim > 4 else _SINGLE_LINK_SAFE_BO_HORIZON
 
     def full(self, params: Mapping[str, float]) -> dict[str, float]:
         """Free and fixed parameters together, in :func:`arm_gain_names` order."""

@@ -449,7 +449,11 @@ class SafeBOTuner(Tuner):
     horizon : int
         Episodes over which the local search narrows (default 150, the paper's budget).
         It is an option, not the study budget, so extending a study's budget replays
-        the same history.
+        the same history. A search space may declare the horizon it needs as an
+        attribute ``safe_bo_horizon`` (the n-link arm's
+        :attr:`~flexjoint.arm.tuning.ArmSearchSpace.safe_bo_horizon`: 500 beyond four
+        free parameters); it replaces the default, an explicit ``horizon`` option wins,
+        and the value used is the one stored with the study's tuner options.
     certificate : None, true, str or list of str
         Also require the LMI certificate of the whole FLR gain box
         (:func:`flexjoint.analysis.certificate.tuner_constraint`; needs ``flexjoint[certify]``):
@@ -484,6 +488,9 @@ class SafeBOTuner(Tuner):
     NOISE_OPTIONS: ClassVar[tuple[str, ...]] = ("auto", "on", "off")
 
     def __init__(self, space: SearchSpace, seed: int, budget: int, **options: Any) -> None:
+        declared = getattr(space, "safe_bo_horizon", None)  # the space's own horizon (the arm's)
+        if declared is not None and "horizon" not in options:
+            options = {**options, "horizon": declared}
         super().__init__(space, seed, budget, **options)
         if self.options["certificate"] in (None, False):  # off: stored options stay those of earlier studies
             del self.options["certificate"]
