@@ -3,9 +3,10 @@
 Runs :func:`flexjoint.arm.tuning.run_arm_study` on ``arm_default_space("pd-pd", 2)`` (the
 two-link preset, the documented step to (1.0, 0.5) rad, no disturbance, Euler):
 
-* ``safe-bo`` (default options) for seeds 0 … 4, 500 episodes each, reporting the best cost
-  after 150, 300 and 500 episodes (a study's history is a prefix of a longer one's) and the
-  unstable episodes;
+* ``safe-bo`` (default options; its ``horizon`` is the 8-D space's
+  ``safe_bo_horizon``, 500) for seeds 0 … 4, 500 episodes each, reporting the best cost
+  after 150, 300 and 500 episodes (a study's history is a prefix of a longer one's: the
+  horizon does not follow the budget) and the unstable episodes;
 * ``de`` with 60 000 episodes (seed 0), the reference of what the box holds.
 
 Results go to ``benchmarks/results/arm_tuning.json``; ``docs/arm.md`` ("Tuning") quotes them.
@@ -55,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
             "space": space.to_dict(), "de": {"budget": de_budget, "seed": 0, "best_cost": ref,
                                              "best_params": de.best_params,
                                              "unstable_episodes": de.unstable_episodes},
-            "safe_bo": rows, "elapsed_s": time.perf_counter() - t0,
+            "safe_bo_horizon": space.safe_bo_horizon, "safe_bo": rows, "elapsed_s": time.perf_counter() - t0,
         }, indent=2) + "\n", encoding="utf-8")
         print(f"wrote {RESULTS}")
     return 0
