@@ -61,12 +61,15 @@ class ArmReportBudgets:
     Attributes
     ----------
     pd : int
-        ``safe-bo`` on the 8-D pd-pd box (500: twice the dimension of the single link's
-        4-D first stage, whose studies take 150; ``docs/arm.md`` measures 150, 300 and 500).
+        ``safe-bo`` on the 8-D pd-pd box (500: the space's ``safe_bo_horizon``, and the
+        budget at which every seed ``docs/arm.md`` measures, 0 … 4, is within 5 % of the DE
+        reference).
     de : int
         The differential-evolution reference on the same box.
     flr : int
-        ``safe-bo`` on the 16-D FLR space of fuzzy-fuzzy.
+        ``safe-bo`` on the 16-D FLR space of fuzzy-fuzzy (150, the single link's second
+        stage; its search still narrows over the space's horizon of 500, which on seed 0
+        gives a lower cost at 150 episodes than ``horizon=150``: 5.2387 against 5.3598 rad).
     """
 
     pd: int = 500
