@@ -11,7 +11,7 @@ two-link preset, the documented step to (1.0, 0.5) rad, no disturbance, Euler):
 
 Results go to ``benchmarks/results/arm_tuning.json``; ``docs/arm.md`` ("Tuning") quotes them.
 
-    PYTHONPATH=src python benchmarks/arm_tuning.py            # about 10 min on a shared 2-core machine
+    PYTHONPATH=src python benchmarks/arm_tuning.py            # about 5 min on a shared 2-core machine
     PYTHONPATH=src python benchmarks/arm_tuning.py --quick    # seeds 0, 1; 160 and 2400 episodes
 """
 
