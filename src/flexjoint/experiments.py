@@ -496,6 +496,8 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         job.check()
         paper_part = _paper_sections(run, opts, seeds)
         figures.update(paper_part.pop("figures"))
+        job.check()
+        conservatism = _certificate_conservatism(run, opts, published)
         t_overlap = time.perf_counter() - t_start
         run.log(f"[reproduce]   published-value work done after {t_overlap:.1f} s; waiting for the tuning …")
         protocol = job.result()
@@ -550,6 +552,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "evaluation": evaluation,
         "stability": stability,
         "certificate": certificate,
+        "certificate_conservatism": conservatism,
         "fuzzy_vs_pd": _fuzzy_vs_pd(evaluation, specs, protocol, opts),
         "single_pd": single_info,
         "single_pd_exact": {
@@ -580,6 +583,25 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
     results_path.write_text(json.dumps(json.loads(strict_json(results)), indent=2) + "\n", encoding="utf-8")
     run.log(f"[reproduce] done in {results['timing_s']['total']:.1f} s; report: {report_path}")
     return results
+
+
+CONSERVATISM_SETS = 200
+"""Random FLR bound sets of the report's conservatism study (``QUICK_CONSERVATISM_SETS`` with ``--quick``)."""
+QUICK_CONSERVATISM_SETS = 20
+
+
+def _certificate_conservatism(
+    run: _Run, opts: ReproduceOptions, published: dict[str, ControllerSpec],
+) -> dict[str, Any]:
+    """The reduced conservatism study of the certificates around the published PD gains (published values only)."""
+    from .analysis.conservatism import conservatism_section
+
+    n = QUICK_CONSERVATISM_SETS if opts.quick else CONSERVATISM_SETS
+    run.log(f"[reproduce] conservatism of the stability certificates ({n} random bound sets) …")
+    pd = published["pd-pd"]
+    return conservatism_section({g: getattr(pd, g) for g in ("kp1", "kd1", "kp2", "kd2")}, n,
+                                [opts.seed, 0x434552],  # "CER"
+                                source="the paper's published cascaded-PD gains")
 
 
 def _paper_sections(run: _Run, opts: ReproduceOptions, seeds: list[int]) -> dict[str, Any]:

@@ -313,6 +313,10 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
         from .analysis.certificate import certificate_markdown
 
         add(certificate_markdown(r["certificate"]))
+    if "certificate_conservatism" in r:
+        from .analysis.conservatism import conservatism_markdown
+
+        add(conservatism_markdown(r["certificate_conservatism"]))
 
     # ------------------------------------------------------------------ fuzzy
     add("## 7. Fuzzy regulators\n")

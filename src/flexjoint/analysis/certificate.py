@@ -1900,8 +1900,8 @@ def certificate_markdown(data: Mapping[str, Any]) -> str:
         "LMI solved with CVXPY, re-verified with NumPy eigenvalues) certifies local exponential stability for "
         f"any regulator within those bounds, at x1d = {data['set_point']:g} rad. The closed-loop matrix is "
         "multi-affine in the gains, so the vertices prove the whole box. Decay rates are in 1/s; the "
-        "contraction is per 50 ms control period. See docs/certificate.md for the derivation and the "
-        "conservatism study.\n",
+        "contraction is per 50 ms control period. See docs/certificate.md for the derivation; the conservatism "
+        "of the certificates on random bound sets follows below, the large study is docs/certificate.md §7.\n",
     ]
     rows = []
     for key, group in data["sets"].items():
