@@ -138,3 +138,35 @@ def test_every_fuzzy_set_against_its_own_pd(quick_run: Path) -> None:
     stage2 = load_study(quick_run / "studies" / "safe-bo" / "stage2_fuzzy-fuzzy.sqlite")
     flat = ControllerSpec.from_mapping("fuzzy-fuzzy", res["tuned_values"]["flexjoint"]["fuzzy-fuzzy"]).flat()
     assert {k: flat[k] for k in stage2.best_params} == stage2.best_params
+
+
+def test_certificate_conservatism_study(quick_run: Path) -> None:
+    """The report's reduced conservatism study: documented fields, computed live from --seed, in the report."""
+    from flexjoint.analysis.conservatism import CERTIFICATE_KEYS, conservatism_section
+    from flexjoint.experiments import QUICK_CONSERVATISM_SETS
+
+    res = json.loads((quick_run / "results.json").read_text())
+    data = res["certificate_conservatism"]
+    assert data["available"] is True and data["sets"] == QUICK_CONSERVATISM_SETS
+    assert data["seed"][0] == res["options"]["seed"]
+    pd = paper_preset("pd-pd")
+    assert data["pd_gains"] == {g: getattr(pd, g) for g in ("kp1", "kd1", "kp2", "kd2")}
+    for key in ("bound_box", "x0_per_set", "x0_half_widths", "rows", "diverged_sets",
+                "certificates_accepting_diverged", "captured_of_exact_local", "lmi_solves", "timing_s"):
+        assert key in data, key
+    for key in ("theorem1", "zero_error_stable_euler", "sim_stable_none", "sim_diverged_none", *CERTIFICATE_KEYS):
+        row = data["rows"][key]
+        lo, hi = row["wilson95"]
+        assert lo <= row["fraction"] <= hi and row["fraction"] == row["count"] / data["sets"]
+    assert data["certificates_accepting_diverged"] == sum(data["rows"][k]["accepted_diverged"]
+                                                          for k in CERTIFICATE_KEYS)
+    # the same call outside reproduce gives the same study (the timings aside)
+    direct = json.loads(json.dumps(conservatism_section(data["pd_gains"], data["sets"], data["seed"],
+                                                        source=data["source"])))
+    assert {k: v for k, v in direct.items() if k != "timing_s"} == {k: v for k, v in data.items() if k != "timing_s"}
+    report = (quick_run / "report.md").read_text()
+    assert "#### Conservatism of the certificates" in report
+    assert f"| {data['rows']['certified_flr_aware_euler']['count']} / {data['sets']} |" in report
+    statement = "No certificate accepted a diverging set" if data["certificates_accepting_diverged"] == 0 else \
+        f"Certificates accepted diverging sets {data['certificates_accepting_diverged']} times"
+    assert statement in report and "docs/certificate.md §7" in report
