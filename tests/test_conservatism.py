@@ -212,3 +212,12 @@ def test_bad_input() -> None:
         n = kw.pop("n")
         with pytest.raises(ParameterError):
             conservatism_study(PUB, n, 0, **kw)
+
+
+def test_without_parameter_dependent_certificates(study) -> None:
+    data = conservatism_section(PUB, 16, 4, parameter_dependent=False)
+    assert data["parameter_dependent"] is False
+    assert not any("parameter_dependent" in k for k in data["rows"]) and data["captured_of_exact_local"]
+    for key, row in data["rows"].items():  # the rest of the study is unchanged
+        assert row["count"] == int(study.verdicts[key].sum()), key
+    assert "parameter-dependent certificates were left out" in conservatism_markdown(data)

@@ -601,7 +601,8 @@ def _certificate_conservatism(
     pd = published["pd-pd"]
     return conservatism_section({g: getattr(pd, g) for g in ("kp1", "kd1", "kp2", "kd2")}, n,
                                 [opts.seed, 0x434552],  # "CER"
-                                source="the paper's published cascaded-PD gains")
+                                source="the paper's published cascaded-PD gains",
+                                parameter_dependent=not opts.quick)  # --quick: its first LMI build is ~4 s of CPU
 
 
 def _paper_sections(run: _Run, opts: ReproduceOptions, seeds: list[int]) -> dict[str, Any]:

@@ -24,7 +24,9 @@ result is checked numerically against the compiled plant and control law.
   stability check) and :func:`loop_margins` (gain and phase margins, python-control).
 * :func:`certify` → :class:`Certificate` — Lyapunov LMIs over the FLR gain box
   (continuous, ZOH and Euler loops; optional extra ``flexjoint[certify]``);
-  :func:`certify_batch` for many gain sets.
+  :func:`certify_batch` for many gain sets;
+  :func:`flexjoint.analysis.conservatism.conservatism_study` — how conservative each
+  certificate is on random FLR bound sets (docs/certificate.md §7).
 
 See ``docs/stability.md`` for the derivation and the numbers.
 """

@@ -245,6 +245,7 @@ def conservatism_study(
     n_x0: int = 8,
     n_regions: int = 0,
     region_points: int = 8,
+    parameter_dependent: bool = True,
 ) -> ConservatismStudy:
     """Draw ``n`` random FLR bound sets around ``pd_gains`` and test each (see the module docstring).
 
@@ -264,6 +265,10 @@ def conservatism_study(
         every ``λ`` and checked by ``region_points`` episodes each; 0 skips that part.
     region_points : int
         Episodes per region of the soundness check.
+    parameter_dependent : bool
+        Also the parameter-dependent bound-box certificates (ZOH, Euler) where the quadratic
+        one fails. The first such LMI problem of a process costs about 4 s of CPU to build;
+        without them the verdicts ``certified_parameter_dependent_*`` are absent.
 
     Returns
     -------
@@ -300,7 +305,8 @@ def conservatism_study(
     solves: dict[str, int] = {}
     for d in ("continuous", "zoh", "euler"):
         t = time.perf_counter()
-        res = certify_batch("fuzzy-fuzzy", g, discretization=d, parameter_dependent=d != "continuous")
+        res = certify_batch("fuzzy-fuzzy", g, discretization=d,
+                            parameter_dependent=parameter_dependent and d != "continuous")
         timing[f"certificate_{d}"] = time.perf_counter() - t
         solves[d] = res.solves
         out[f"vertices_stable_{d}"] = res.max_vertex < 1 if d != "continuous" else res.max_vertex < 0
@@ -363,6 +369,7 @@ def conservatism_section(
     *,
     n_x0: int = 8,
     source: str = "",
+    parameter_dependent: bool = True,
 ) -> dict[str, Any]:
     """The reduced study of ``flexjoint reproduce`` (``results.json["certificate_conservatism"]``).
 
@@ -371,7 +378,8 @@ def conservatism_section(
     dict
         ``available`` (False, with ``reason``, without the solver stack), else ``sets``,
         ``seed``, ``pd_gains``, ``source``, ``bound_box``, ``x0_per_set``,
-        ``x0_half_widths``; ``rows``: per verdict (``theorem1``, ``zero_error_stable_*``,
+        ``x0_half_widths``, ``parameter_dependent`` (whether those certificates were
+        computed, see :func:`conservatism_study`); ``rows``: per verdict (``theorem1``, ``zero_error_stable_*``,
         ``vertices_stable_euler``, ``certified_*``, ``sim_*``) ``{"count", "fraction",
         "wilson95": [lo, hi], "accepted_diverged"}`` (the last for the certificates and
         Theorem 1 only, else None); ``diverged_sets`` (a diverging episode with or without
@@ -385,16 +393,19 @@ def conservatism_section(
     from ..tuning.space import DEFAULT_BOUNDS
 
     try:
-        study = conservatism_study(pd_gains, n, seed, n_x0=n_x0)
+        study = conservatism_study(pd_gains, n, seed, n_x0=n_x0, parameter_dependent=parameter_dependent)
     except ConfigError as exc:
         return {"available": False, "reason": str(exc)}
     v = study.verdicts
     div = study.diverged
     rows: dict[str, Any] = {}
+    certs = [k for k in CERTIFICATE_KEYS if k in v]
     for key, _ in _ROWS:
+        if key not in v:
+            continue
         k = int(v[key].sum())
         lo, hi = wilson_interval(k, study.n)
-        accepts = key in CERTIFICATE_KEYS or key == "theorem1"
+        accepts = key in certs or key == "theorem1"
         rows[key] = {"count": k, "fraction": k / study.n, "wilson95": [lo, hi],
                      "accepted_diverged": int((v[key] & div).sum()) if accepts else None}
     local = v["zero_error_stable_euler"]
@@ -407,11 +418,11 @@ def conservatism_section(
         "bound_box": {k: list(DEFAULT_BOUNDS[k]) for k in FLR_NAMES},
         "x0_per_set": n_x0,
         "x0_half_widths": X0_HALF.tolist(),
+        "parameter_dependent": bool(parameter_dependent),
         "rows": rows,
         "diverged_sets": int(div.sum()),
-        "certificates_accepting_diverged": int(sum(rows[k]["accepted_diverged"] for k in CERTIFICATE_KEYS)),
-        "captured_of_exact_local": {k: None if math.isnan(c) else c
-                                    for k in CERTIFICATE_KEYS for c in (_captured(v[k], local),)},
+        "certificates_accepting_diverged": int(sum(rows[k]["accepted_diverged"] for k in certs)),
+        "captured_of_exact_local": {k: None if math.isnan(c) else c for k in certs for c in (_captured(v[k], local),)},
         "lmi_solves": dict(study.lmi_solves),
         "timing_s": {**study.timing_s, "cpu": study.cpu_s},
     }
@@ -429,7 +440,7 @@ def conservatism_markdown(data: Mapping[str, Any]) -> str:
     n = data["sets"]
     gains = ", ".join(f"{k} = {v:g}" for k, v in data["pd_gains"].items())
     lines = [
-        head + f"{n} random FLR bound sets (seed {data['seed']}), uniform in the paper's tuning box "
+        head + f"{n} random FLR bound sets (NumPy seed {data['seed']}), uniform in the paper's tuning box "
         "(`Δkp^l ∈ [0.1, 20]`, `Δkp^u ∈ [−20, −0.1]`, `Δkd^l ∈ [0.1, 5]`, `Δkd^u ∈ [−5, −0.1]`, both "
         f"regulators), around {data['source'] or 'the PD gains'} ({gains}), computed in this run. Per set: "
         "Theorem 1, the exact local test (the zero-error frozen-gain loop, whose linearization is exact for "
@@ -448,24 +459,27 @@ def conservatism_markdown(data: Mapping[str, Any]) -> str:
         lines.append(f"| {texts.get(key, key)} | {row['count']} / {n} | {_pct(row['fraction'])} | "
                      f"{_pct(lo)} – {_pct(hi)} | {acc} |")
     lines.append("")
+    cap = data["captured_of_exact_local"]
     bad = data["certificates_accepting_diverged"]
     nd = data["diverged_sets"]
     th = data["rows"]["theorem1"]["accepted_diverged"]
-    div_text = f"{nd} of the {n} sets diverge in simulation (with or without the disturbance)"
+    div_text = f"{nd} of the {n} sets diverge in simulation, with or without the disturbance"
     if bad == 0:
         verdict = f"**No certificate accepted a diverging set** ({div_text})."
     else:
         verdict = (f"**Certificates accepted diverging sets {bad} times** ({div_text}): "
-                   + ", ".join(f"{texts[k]}: {data['rows'][k]['accepted_diverged']}" for k in CERTIFICATE_KEYS
+                   + ", ".join(f"{texts[k]}: {data['rows'][k]['accepted_diverged']}" for k in cap
                                if data["rows"][k]["accepted_diverged"]) + ".")
-    cap = data["captured_of_exact_local"]
     lines.append(
-        verdict + f" Theorem 1 accepted {th} of the diverging sets. Share of the sets stable by the exact local "
+        verdict + f" Theorem 1 accepted {th} of the {nd} diverging sets. Share of the sets stable by the exact local "
         "test (Euler map) that each certificate certifies: "
         + "; ".join(f"{texts[k].split(' (')[0]}: {'—' if cap[k] is None else _pct(cap[k])}"
-                    for k in CERTIFICATE_KEYS)
+                    for k in cap)
         + ". With this few sets the intervals are wide; docs/certificate.md §7 has the large study "
-        "(2 × 2000 sets, with the regions of attraction the FLR-aware certificate proves).\n")
+        "(2 × 2000 sets, with the regions of attraction the FLR-aware certificate proves)."
+        + ("" if data.get("parameter_dependent", True) else
+           " The parameter-dependent certificates were left out of this run (`--quick`): building their first "
+           "LMI problem alone costs about 4 s of CPU.") + "\n")
     t = data["timing_s"]
     lines.append(f"The study took {t['total']:.1f} s ({t['cpu']:.1f} s CPU).\n")
     return "\n".join(lines) + "\n"
