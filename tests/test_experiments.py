@@ -73,6 +73,8 @@ def test_rerun_resumes_and_gives_the_same_numbers(quick_run: Path) -> None:
     after = json.loads((quick_run / "results.json").read_text())
     for key in ("tuned_values", "evaluation", "stability", "certificate"):
         assert after[key] == before[key], key
+    cons = [{k: v for k, v in r["certificate_conservatism"].items() if k != "timing_s"} for r in (before, after)]
+    assert cons[0] == cons[1]
     # Resumed, not recomputed: the studies kept their episodes.
     for tuner, study in after["studies"].items():
         for stage, d in study["stages"].items():
@@ -154,15 +156,17 @@ def test_certificate_conservatism_study(quick_run: Path) -> None:
     for key in ("bound_box", "x0_per_set", "x0_half_widths", "rows", "diverged_sets",
                 "certificates_accepting_diverged", "captured_of_exact_local", "lmi_solves", "timing_s"):
         assert key in data, key
-    for key in ("theorem1", "zero_error_stable_euler", "sim_stable_none", "sim_diverged_none", *CERTIFICATE_KEYS):
+    assert data["parameter_dependent"] is False  # --quick leaves them out
+    certs = [k for k in CERTIFICATE_KEYS if "parameter_dependent" not in k]
+    assert [k for k in data["rows"] if k in CERTIFICATE_KEYS] == certs
+    for key in ("theorem1", "zero_error_stable_euler", "sim_stable_none", "sim_diverged_none", *certs):
         row = data["rows"][key]
         lo, hi = row["wilson95"]
         assert lo <= row["fraction"] <= hi and row["fraction"] == row["count"] / data["sets"]
-    assert data["certificates_accepting_diverged"] == sum(data["rows"][k]["accepted_diverged"]
-                                                          for k in CERTIFICATE_KEYS)
+    assert data["certificates_accepting_diverged"] == sum(data["rows"][k]["accepted_diverged"] for k in certs)
     # the same call outside reproduce gives the same study (the timings aside)
     direct = json.loads(json.dumps(conservatism_section(data["pd_gains"], data["sets"], data["seed"],
-                                                        source=data["source"])))
+                                                        source=data["source"], parameter_dependent=False)))
     assert {k: v for k, v in direct.items() if k != "timing_s"} == {k: v for k, v in data.items() if k != "timing_s"}
     report = (quick_run / "report.md").read_text()
     assert "#### Conservatism of the certificates" in report
