@@ -463,7 +463,8 @@ def conservatism_markdown(data: Mapping[str, Any]) -> str:
     bad = data["certificates_accepting_diverged"]
     nd = data["diverged_sets"]
     th = data["rows"]["theorem1"]["accepted_diverged"]
-    div_text = f"{nd} of the {n} sets diverge in simulation, with or without the disturbance"
+    verb = "diverges" if nd == 1 else "diverge"
+    div_text = f"{nd} of the {n} sets {verb} in simulation, with or without the disturbance"
     if bad == 0:
         verdict = f"**No certificate accepted a diverging set** ({div_text})."
     else:
@@ -475,7 +476,7 @@ def conservatism_markdown(data: Mapping[str, Any]) -> str:
         "test (Euler map) that each certificate certifies: "
         + "; ".join(f"{texts[k].split(' (')[0]}: {'—' if cap[k] is None else _pct(cap[k])}"
                     for k in cap)
-        + ". With this few sets the intervals are wide; docs/certificate.md §7 has the large study "
+        + f". With {n} sets the intervals are wide; docs/certificate.md §7 has the large study "
         "(2 × 2000 sets, with the regions of attraction the FLR-aware certificate proves)."
         + ("" if data.get("parameter_dependent", True) else
            " The parameter-dependent certificates were left out of this run (`--quick`): building their first "
