@@ -732,8 +732,11 @@ class ChunkStream:
 
     def _task(self, a: int, b: int) -> ChunkTask:
         inputs = self._source.slice(a, b)
+        # On Dask each worker thread runs one chunk at a time on one core (the cluster is the
+        # parallelism); only in-process chunks spread over Numba's threads.
+        parallel = self._ex.parallel and self._ex.target.kind == IN_PROCESS
         return ChunkTask(a, b, inputs, self._shared, self._outputs, self._transform,
-                         self._ex.parallel, environment_signature())
+                         parallel, environment_signature())
 
     def _run(self) -> Generator[Chunk, None, None]:
         todo = deque(self._ranges)
