@@ -26,12 +26,16 @@ from ._validate import path_arg
 from .errors import ConfigError
 
 __all__ = [
+    "FLR_TYPE_OPTIONS",
     "SCENARIO_OPTIONS",
     "DefaultsHelpFormatter",
     "add_disturbance_arguments",
+    "add_flr_type_arguments",
     "add_reference_arguments",
     "add_scenario_arguments",
+    "apply_flr_type",
     "disturbance_from_args",
+    "flr_type_from_args",
     "reference_from_args",
     "scenario_from_args",
 ]
@@ -306,3 +310,112 @@ def scenario_from_args(args: argparse.Namespace, config: Any = None) -> Any:
             f"{config.control_period:g} s); give a smaller --delay or a longer --duration"
         )
     return scen
+
+
+#: The interval type-2 options (docs/type2.md), shared by ``simulate``, ``tune`` and ``benchmark``.
+FLR_TYPE_OPTIONS: tuple[str, ...] = ("--fou-blur", "--fou-height", "--type-reduction")
+
+
+def add_flr_type_arguments(p: argparse.ArgumentParser, *, command: str) -> None:
+    """Add ``--flr-type``, ``--fou-blur``, ``--fou-height`` and ``--type-reduction`` to ``p``.
+
+    ``command`` (``simulate``, ``tune``, ``benchmark``) words the defaults: ``tune`` tunes
+    the footprint unless it is given, ``benchmark`` adds interval type-2 rows.
+    """
+    from .fuzzy_it2 import DEFAULT_BLUR, DEFAULT_HEIGHT, DEFAULT_TYPE_REDUCTION
+
+    if command == "simulate":
+        what = "the fuzzy regulators: t1 (type-1) or it2 (interval type-2, docs/type2.md)"
+        shown = "the gains' own: t1 for 'paper', it2 for a gains file with a [fou] table"
+        blur = f"default: the gains file's, else {DEFAULT_BLUR:g}"
+        height = f"default: the gains file's, else {DEFAULT_HEIGHT:g}"
+    elif command == "tune":
+        what = "tune type-1 (t1) or interval type-2 (it2, docs/type2.md) fuzzy regulators"
+        shown = "t1"
+        blur = "default: tuned with the FLR bounds, over [0, 0.6]"
+        height = "default: tuned with the FLR bounds, over [0.4, 1]"
+    else:
+        what = ("it2 adds interval type-2 rows (fuzzy-fuzzy/it2-km, …, tuned like their type-1 rows with "
+                "the footprint in the space) beside the type-1 rows")
+        shown = "t1: no IT2 rows"
+        blur = "default: tuned with the FLR bounds, over [0, 0.6]"
+        height = "default: tuned with the FLR bounds, over [0.4, 1]"
+    p.add_argument("--flr-type", default=None, choices=("t1", "it2"), help=f"{what} (default: {shown})")
+    p.add_argument("--fou-blur", type=float, default=None, metavar="B",
+                   help=f"it2: blur β in [0, 1) of every input's footprint of uncertainty ({blur})")
+    p.add_argument("--fou-height", type=float, default=None, metavar="H",
+                   help=f"it2: height h in (0, 1] of the lower memberships ({height})")
+    tr_meta = "km|nt|km,nt" if command == "benchmark" else "km|nt"
+    p.add_argument("--type-reduction", default=None, metavar=tr_meta,
+                   help=f"it2: Karnik–Mendel (km) or Nie–Tan (nt) type reduction"
+                        f"{'; km,nt gives rows of both' if command == 'benchmark' else ''} "
+                        f"(default: {DEFAULT_TYPE_REDUCTION})")
+
+
+def flr_type_from_args(args: argparse.Namespace) -> tuple[str | None, dict[str, Any]]:
+    """The validated ``--flr-type`` and, for ``it2``, ``{"blur", "height", "type_reduction"}``.
+
+    Values not given are ``None``; ``type_reduction`` is a tuple of names (``km,nt`` gives
+    two) or ``None``.
+
+    Raises
+    ------
+    ConfigError
+        A footprint option without ``--flr-type it2``, or an unknown type reduction.
+    ParameterError
+        ``--fou-blur`` outside ``[0, 1)`` or ``--fou-height`` outside ``(0, 1]``.
+    """
+    from .fuzzy_it2 import check_blur, check_height, check_type_reduction
+
+    kind = getattr(args, "flr_type", None)
+    given = [o for o in FLR_TYPE_OPTIONS if getattr(args, _dest(o), None) is not None]
+    if kind != "it2":
+        if given:
+            was = "with --flr-type t1" if kind == "t1" else "without --flr-type it2"
+            raise ConfigError(f"{given[0]} sets the interval type-2 footprint and does nothing {was}; "
+                              "add --flr-type it2 or drop it")
+        return kind, {}
+    blur = None if args.fou_blur is None else check_blur("--fou-blur", args.fou_blur)
+    height = None if args.fou_height is None else check_height("--fou-height", args.fou_height)
+    names = None
+    if args.type_reduction is not None:
+        names = tuple(dict.fromkeys(n.strip() for n in str(args.type_reduction).split(",")))
+        for n in names:
+            check_type_reduction("--type-reduction", n)
+    return kind, {"blur": blur, "height": height, "type_reduction": names}
+
+
+def apply_flr_type(spec: Any, kind: str | None, fou: dict[str, Any]) -> Any:
+    """``spec`` with the regulators ``--flr-type`` asks for (``simulate``).
+
+    ``t1`` drops any footprint; ``it2`` gives every regulator the controller uses the
+    footprint of the options, each value not given taken from the spec's own footprint or,
+    failing that, the documented default.
+    """
+    from .controllers import USES_FLR, ControllerSpec
+    from .fuzzy_it2 import Footprint
+
+    if kind is None:
+        return spec
+    if not isinstance(spec, ControllerSpec) or not any(USES_FLR[spec.name]):
+        if kind == "t1":
+            return spec
+        raise ConfigError(f"--flr-type it2 needs a fuzzy controller (fuzzy-fuzzy, fuzzy-pd, pd-fuzzy), "
+                          f"not {spec.name!r}")
+    if kind == "t1":
+        return spec.with_footprint(None)
+    names = fou.get("type_reduction")
+    if names is not None and len(names) > 1:
+        raise ConfigError("--type-reduction takes one of km, nt here")
+    blur, height = fou.get("blur"), fou.get("height")
+    for f, used in zip(("flr1", "flr2"), USES_FLR[spec.name], strict=True):
+        if not used:
+            continue
+        old = getattr(spec, f).fou or Footprint()
+        new = Footprint(
+            old.blur_e if blur is None else blur, old.blur_de if blur is None else blur,
+            old.height_e if height is None else height, old.height_de if height is None else height,
+            old.type_reduction if names is None else names[0],
+        )
+        spec = spec.with_footprint(new, (f,))
+    return spec

@@ -117,6 +117,7 @@ def _add_simulate(sub: Any) -> None:
     from ._cliargs import (
         DefaultsHelpFormatter,
         add_disturbance_arguments,
+        add_flr_type_arguments,
         add_reference_arguments,
         add_scenario_arguments,
     )
@@ -152,25 +153,35 @@ def _add_simulate(sub: Any) -> None:
                         "trajectory.png and trajectory.svg into DIR, then manifest.json (written last: "
                         "the set is complete when it is there) (default: write no files)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_flr_type_arguments(p, command="simulate")
     add_scenario_arguments(p, what=" With --randomize the episode's plant is drawn from --seed.")
     p.set_defaults(func=_run_simulate)
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
-    from ._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
+    from ._cliargs import (
+        apply_flr_type,
+        disturbance_from_args,
+        flr_type_from_args,
+        reference_from_args,
+        scenario_from_args,
+    )
     from ._output import MANIFEST, OutputSet
     from .arm.cli import is_arm_plant, run_arm_simulate, x0_from_args
-    from .controllers import load_gains
+    from .controllers import ControllerSpec, load_gains
     from .plant import load_plant
     from .simulate import SimConfig, simulate_batch
 
+    flr_kind, fou = flr_type_from_args(args)
     if is_arm_plant(args.plant):  # an n-link arm (flexjoint.arm.cli)
+        if flr_kind is not None:
+            raise ConfigError("--flr-type applies to the single link's regulators; drop it for an arm plant")
         return run_arm_simulate(args)
     if args.targets is not None:
         raise ConfigError("--targets sets the joints of an arm; give --plant two-link or an [arm] file, "
                           "or use --ref-amplitude for the single link")
     args.x0 = x0_from_args(args.x0, 4, "X1 X2 X3 X4")
-    spec = load_gains(args.gains, args.controller)
+    spec = apply_flr_type(load_gains(args.gains, args.controller), flr_kind, fou)
     plant = load_plant(args.plant)
     cfg = SimConfig(dt=args.dt, control_period=args.control_period, duration=args.duration,
                     integrator=args.integrator)
@@ -181,7 +192,9 @@ def _run_simulate(args: argparse.Namespace) -> int:
     traj = simulate_batch(spec, plant=plant, x0=args.x0, seeds=args.seed, reference=ref, disturbance=dist,
                           config=cfg, record=True, parallel=False, scenario=scenario).trajectory(0)
     # Prepared only now: a rejected run leaves no folder behind.
-    out = OutputSet(args.output, SIMULATE_FILES, info={"command": "simulate"}).prepare() if args.output else None
+    footprints = spec.footprints() if isinstance(spec, ControllerSpec) else {}
+    files = SIMULATE_FILES + tuple(f"footprint_{f}.{fmt}" for f in footprints for fmt in ("png", "svg"))
+    out = OutputSet(args.output, files, info={"command": "simulate"}).prepare() if args.output else None
     m = traj.metrics.to_dict()
     result = {
         "cost": m["cost"],
@@ -194,13 +207,15 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "ise": m["ise"],
         "itae": m["itae"],
         "controller": spec.name,
+        **({"flr_type": spec.flr_type, "footprint": {f: fp.to_dict() for f, fp in spec.footprints().items()}}
+           if isinstance(spec, ControllerSpec) else {}),
         "reference": args.reference,
         "disturbance": dist.kind,
         "seed": args.seed,
         "scenario": scenario.to_dict(),
     }
     if out is not None:
-        from .plots import trajectory_figure, write_figure
+        from .plots import plot_membership_it2, trajectory_figure, write_figure
 
         with out:  # temporary names, then renamed into place with manifest.json last
             traj.to_csv(out.path("trajectory.csv"))
@@ -211,13 +226,18 @@ def _run_simulate(args: argparse.Namespace) -> int:
             fig = trajectory_figure(traj)
             write_figure(fig, out.path("trajectory.png"), "png")
             write_figure(fig, out.path("trajectory.svg"), "svg")
+            for f, fp in footprints.items():  # the footprint of uncertainty of each IT2 regulator
+                for fmt in ("png", "svg"):
+                    plot_membership_it2(out.path(f"footprint_{f}.{fmt}"), blur=(fp.blur_e, fp.blur_de),
+                                        height=(fp.height_e, fp.height_de), e_domain=cfg.e_domain,
+                                        de_domain=cfg.de_domain, formats=(fmt,))
         result["output"] = str(out.directory)
     if args.json:
         print(strict_json(result))
     else:
         print(traj.summary())
         if out is not None:
-            print(f"  wrote {out.directory}/{', '.join(SIMULATE_FILES)}, {MANIFEST}")
+            print(f"  wrote {out.directory}/{', '.join(files)}, {MANIFEST}")
     return 0
 
 

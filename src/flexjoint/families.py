@@ -36,6 +36,7 @@ __all__ = [
     "PlantFamily",
     "controller_family",
     "controller_names",
+    "pack_rows",
     "register_controller_family",
 ]
 
@@ -153,6 +154,12 @@ class ControllerFamily:
         The default tuning box of the free parameters (``flexjoint.tuning.default_space``).
     search_fixed : mapping of str to float
         Parameters a default tuning space holds fixed.
+    optional_params : mapping of str to float
+        Trailing parameters a packed row may add after :attr:`param_names` (all of them,
+        in this order), with the values that mean "off": a row holds either
+        ``param_names`` or ``param_names + optional_params`` and the law reads the extra
+        columns only when the row has them (the cascade's interval type-2 footprints).
+        :func:`pack_rows` pads short rows with these values when a batch mixes both.
     """
 
     name: str
@@ -172,6 +179,13 @@ class ControllerFamily:
     signal_units: Mapping[str, str] = field(default_factory=dict, compare=False)
     search_bounds: Mapping[str, tuple[float, float]] = field(default_factory=dict, compare=False)
     search_fixed: Mapping[str, float] = field(default_factory=dict, compare=False)
+    optional_params: Mapping[str, float] = field(default_factory=dict, compare=False)
+
+    @property
+    def row_widths(self) -> tuple[int, ...]:
+        """Accepted widths of a packed row (one, or two with :attr:`optional_params`)."""
+        n = len(self.param_names)
+        return (n, n + len(self.optional_params)) if self.optional_params else (n,)
 
     def variant(self, controller: str) -> int:
         """Variant number of ``controller`` in this family."""
@@ -181,6 +195,25 @@ class ControllerFamily:
             raise ConfigError(
                 f"controller {controller!r} is not in family {self.name!r} ({', '.join(self.controllers)})"
             ) from None
+
+
+def pack_rows(family: ControllerFamily, specs: Any) -> Any:
+    """Packed rows of controller objects of one family, shape ``(B, P)``.
+
+    Rows of different accepted widths (:attr:`ControllerFamily.row_widths`) are padded to the
+    longest with the family's :attr:`~ControllerFamily.optional_params` values.
+    """
+    import numpy as np
+
+    if family.pack is None:
+        raise ConfigError(f"controller family {family.name!r} cannot pack a spec")
+    rows = [np.asarray(family.pack(sp), dtype=np.float64).reshape(-1) for sp in specs]
+    width = max(r.shape[0] for r in rows)
+    if any(r.shape[0] != width for r in rows) and family.optional_params:
+        n = len(family.param_names)
+        pad = np.array(list(family.optional_params.values()), dtype=np.float64)
+        rows = [np.concatenate([r, pad]) if r.shape[0] == n else r for r in rows]
+    return np.stack(rows)
 
 
 _FAMILIES: dict[str, ControllerFamily] = {}

@@ -512,6 +512,20 @@ def _flr_it2_many(
 
 
 @numba.njit(cache=True)
+def _flr_it2_rows(
+    e: float, de: float, dom: NDArray[np.float64], bounds: NDArray[np.float64],
+    fou: NDArray[np.float64], method: NDArray[np.int64],
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """``(Δkp, Δkd)`` at one input for many regulators: rows of ``bounds`` (B, 4), ``fou`` (B, 4), ``method`` (B,)."""
+    out = np.empty((bounds.shape[0], 2))
+    for n in range(bounds.shape[0]):
+        out[n, 0], out[n, 1] = flr_it2_scalar(
+            e, de, dom[0], dom[1], dom[2], dom[3], bounds[n, 0], bounds[n, 1], bounds[n, 2], bounds[n, 3],
+            fou[n, 0], fou[n, 1], fou[n, 2], fou[n, 3], method[n])
+    return out
+
+
+@numba.njit(cache=True)
 def _km_many(
     lower: NDArray[np.float64], upper: NDArray[np.float64], c: NDArray[np.float64],
 ) -> NDArray[np.float64]:  # pragma: no cover - compiled

@@ -522,6 +522,7 @@ _LAW_WORK = 0
 _LAW_WORK_SQ = 0
 
 _SOURCES = ("kernel.py", "integrators.py", "families.py", "_rng.py", "references.py", "plant.py", "fuzzy.py",
+            "fuzzy_it2.py",
             "controllers.py", "baselines.py", "rl/law.py", "arm/params.py", "arm/dynamics.py", "arm/control.py",
             "arm/kernel.py")
 

@@ -424,7 +424,7 @@ def monte_carlo(
     >>> mc["PD"].stats.episodes
     64
     """
-    from .families import controller_family
+    from .families import controller_family, pack_rows
     from .scenarios import Scenario
     from .simulate import SimConfig
 
@@ -439,9 +439,7 @@ def monte_carlo(
     out: dict[str, MonteCarloResult] = {}
     for name, labels in groups.items():
         family = controller_family(name)
-        if family.pack is None:
-            raise ConfigError(f"controller family {family.name!r} cannot pack a spec")
-        rows = np.stack([np.asarray(family.pack(sets[lb]), dtype=np.float64) for lb in labels])
+        rows = pack_rows(family, [sets[lb] for lb in labels])
         k, n = len(labels), sd.shape[0]
         shared: dict[str, Any] = {"controller": name, "reference": reference, "disturbance": disturbance,
                                   "config": cfg, "scenario": scen}
@@ -571,7 +569,7 @@ def local_stability(
     config : SimConfig, optional
         Time grid and integrator (its discretization is checked).
     """
-    from .families import controller_family
+    from .families import controller_family, pack_rows
     from .plant import PLANT_FIELDS, PlantParams
     from .simulate import SimConfig
 
@@ -591,7 +589,7 @@ def local_stability(
             for lb in labels:
                 verdict[lb] = None
             continue
-        checks[name] = (check, np.stack([np.asarray(family.pack(sets[lb]), dtype=np.float64) for lb in labels]))
+        checks[name] = (check, pack_rows(family, [sets[lb] for lb in labels]))
         for lb in labels:
             verdict[lb] = np.zeros(rows.shape[0], dtype=np.bool_)
     # plants outer: a plant's sampled-data matrices are computed once for every controller

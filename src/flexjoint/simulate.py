@@ -29,10 +29,10 @@ from numba.core.errors import NumbaWarning
 from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_real, positive
-from .controllers import CASCADE, GAIN_FIELDS, ControllerSpec, fuzzy_domain_array
+from .controllers import CASCADE, CASCADE_PARAMS, GAIN_FIELDS, ControllerSpec, fuzzy_domain_array
 from .disturbances import Disturbance
 from .errors import ConfigError, ParameterError
-from .families import ControllerFamily, ControllerObject, controller_family
+from .families import ControllerFamily, ControllerObject, controller_family, pack_rows
 from .fuzzy import DE_DOMAIN, E_DOMAIN
 from .integrators import INTEGRATORS
 from .kernel import SINGLE_LINK, BatchSettings, EpisodeInputs, EpisodeOutputs, compiled_kernel
@@ -221,8 +221,12 @@ def _check_seeds(seeds: ArrayLike) -> NDArray[np.int64]:
 def _unpack(family: ControllerFamily, name: str, row: NDArray[np.float64]) -> Any:
     """The controller object of one packed parameter row."""
     if family is CASCADE:
-        flat = dict(zip(GAIN_FIELDS, row.tolist(), strict=True))
-        need = ControllerSpec.flat_fields(name)
+        names = GAIN_FIELDS if row.shape[0] == len(GAIN_FIELDS) else CASCADE_PARAMS
+        flat = dict(zip(names, row.tolist(), strict=True))
+        need = list(ControllerSpec.flat_fields(name))
+        for f in ("flr1", "flr2"):  # the footprints of interval type-2 regulators the controller uses
+            if f"{f}_kp_l" in need and flat.get(f"{f}_it2", 0.0) != 0.0:
+                need += [n for n in CASCADE_PARAMS[len(GAIN_FIELDS):] if n.startswith(f"{f}_")]
         return ControllerSpec.from_flat(name, {k: flat[k] for k in need})
     unpack = getattr(family, "unpack", None)
     if unpack is None:
@@ -613,7 +617,7 @@ class Trajectory:
         def fmt(v: float | None, unit: str = "") -> str:
             return "n/a" if v is None or not math.isfinite(v) else f"{v:.4g}{unit}"
         lines = [
-            f"controller {self.controller.name}, reference {self.reference.kind}, "
+            f"controller {getattr(self.controller, 'label', self.controller.name)}, reference {self.reference.kind}, "
             f"disturbance {self.disturbance.kind} (seed {self.seed})",
             f"  cost J = {fmt(m.cost, ' rad')}" + ("  (DIVERGED)" if m.diverged else ""),
             f"  overshoot {fmt(m.overshoot_pct, ' %')}, settling (2 %) {fmt(m.settling_time_s, ' s')}, "
@@ -829,13 +833,12 @@ def _specs_to_family(
                 "(call simulate_batch once per family)"
             )
         family = controller_family(specs[0].name)
-        if family.pack is None:
-            raise ConfigError(f"controller family {family.name!r} cannot pack a spec")
         names = [sp.name for sp in specs]
-        g = np.stack([np.asarray(family.pack(sp), dtype=np.float64) for sp in specs])
-    n_params = len(family.param_names)
-    if g.ndim != 2 or (n_params and g.shape[1] != n_params):  # no names: a variable-length layout
-        raise ParameterError(f"gains must have shape (B, {n_params or 'P'}), got {g.shape}")
+        g = pack_rows(family, specs)
+    widths = family.row_widths
+    if g.ndim != 2 or (widths[0] and g.shape[1] not in widths):  # no names: a variable-length layout
+        shown = " or ".join(map(str, widths)) if widths[0] else "P"
+        raise ParameterError(f"gains must have shape (B, {shown}), got {g.shape}")
     if not np.all(np.isfinite(g)):
         raise ParameterError("gains must be finite")
     return family, names, g

@@ -52,7 +52,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..controllers import CONTROLLERS, GAIN_FIELDS, USES_FLR, controller_mode
+from ..controllers import CASCADE_PARAMS, CONTROLLERS, GAIN_FIELDS, USES_FLR, controller_mode
 from ..errors import ConfigError, ParameterError
 from ..fuzzy import DE_DOMAIN, E_DOMAIN, flr_scalar
 from ..plant import PlantParams
@@ -127,11 +127,27 @@ def _gains_array(gains: ArrayLike) -> NDArray[np.float64]:
     g = np.asarray(gains, dtype=np.float64)
     if g.ndim == 1:
         g = g[None, :]
-    if g.ndim != 2 or g.shape[1] != _N:
-        raise ParameterError(f"gains must have shape (B, {_N}) in GAIN_FIELDS order, got {np.shape(gains)}")
+    if g.ndim != 2 or g.shape[1] not in (_N, len(CASCADE_PARAMS)):
+        raise ParameterError(f"gains must have shape (B, {_N}) in GAIN_FIELDS order or (B, {len(CASCADE_PARAMS)}) "
+                             f"in CASCADE_PARAMS order, got {np.shape(gains)}")
     if not np.all(np.isfinite(g)):
         raise ParameterError("gains must be finite")
+    if g.shape[1] > _N:
+        for c in (_N, _N + 5):  # flrN_it2, blur_e, blur_de, height_e, height_de
+            if not (np.all(np.isin(g[:, c], (0.0, 1.0, 2.0))) and np.all((g[:, c + 1:c + 3] >= 0.0)
+                    & (g[:, c + 1:c + 3] < 1.0)) and np.all((g[:, c + 3:c + 5] > 0.0) & (g[:, c + 3:c + 5] <= 1.0))):
+                raise ParameterError(f"footprint columns of {CASCADE_PARAMS[c][:4]} out of range: "
+                                     "it2 code 0, 1 or 2, blur in [0, 1), height in (0, 1]")
     return g
+
+
+def _it2_zero_error(g: NDArray[np.float64], col: int, fc: int, dom: tuple[float, ...]) -> NDArray[np.float64]:
+    """``(Δkp(0, 0), Δkd(0, 0))`` of the interval type-2 regulators in rows ``g`` (bounds at ``col``)."""
+    from ..fuzzy_it2 import _flr_it2_rows
+
+    return np.asarray(_flr_it2_rows(0.0, 0.0, np.array(dom, dtype=np.float64), np.ascontiguousarray(g[:, col:col + 4]),
+                                    np.ascontiguousarray(g[:, fc + 1:fc + 5]),
+                                    (g[:, fc] - 1.0).astype(np.int64)))
 
 
 def effective_gains_batch(
@@ -142,7 +158,9 @@ def effective_gains_batch(
 ) -> NDArray[np.float64]:
     """Gains in use at the equilibrium, ``(B, 4)``: ``kp1 + Δkp1(0)``, … (cascades).
 
-    For ``single-pd`` returns ``(B, 2)``: ``(kp, kd)``.
+    For ``single-pd`` returns ``(B, 2)``: ``(kp, kd)``. Rows in :data:`CASCADE_PARAMS` layout
+    with interval type-2 regulators take their ``Δk(0, 0)`` from the IT2 regulator (its
+    slopes, like type-1's, multiply a zero error and do not enter the linearization).
     """
     controller_mode(controller)
     g = _gains_array(gains)
@@ -152,11 +170,18 @@ def effective_gains_batch(
     a_kp, b_kp, a_kd, b_kd = _zero_error_weights((dom[0], dom[1], dom[2], dom[3]))
     eff = g[:, 0:4].copy()
     use1, use2 = USES_FLR[controller]
-    for use, col in ((use1, 4), (use2, 8)):
+    for use, col, fc in ((use1, 4, _N), (use2, 8, _N + 5)):
         if use:
             at = col // 2 - 2  # 4 -> 0, 8 -> 2
-            eff[:, at] += a_kp * g[:, col] + b_kp * g[:, col + 1]
-            eff[:, at + 1] += a_kd * g[:, col + 2] + b_kd * g[:, col + 3]
+            dkp = a_kp * g[:, col] + b_kp * g[:, col + 1]
+            dkd = a_kd * g[:, col + 2] + b_kd * g[:, col + 3]
+            if g.shape[1] > _N:
+                it2 = g[:, fc] != 0.0
+                if np.any(it2):
+                    dk = _it2_zero_error(g[it2], col, fc, dom)
+                    dkp[it2], dkd[it2] = dk[:, 0], dk[:, 1]
+            eff[:, at] += dkp
+            eff[:, at + 1] += dkd
     return eff
 
 
@@ -255,8 +280,9 @@ def spectral_radius_batch(
     ----------
     controller : str
         One of :data:`flexjoint.controllers.CONTROLLERS`.
-    gains : array_like, shape (B, 14) or (14,)
-        Packed gains in :data:`flexjoint.controllers.GAIN_FIELDS` order.
+    gains : array_like, shape (B, 14), (14,), (B, 24) or (24,)
+        Packed gains in :data:`flexjoint.controllers.GAIN_FIELDS` order, or in
+        :data:`flexjoint.controllers.CASCADE_PARAMS` order (interval type-2 regulators).
     plant : PlantParams, optional
         Plant parameters (the paper's by default).
     set_point : float

@@ -84,6 +84,9 @@ def add_tune_arguments(parser: argparse.ArgumentParser) -> None:
                         "(default: no file)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    from .._cliargs import add_flr_type_arguments
+
+    add_flr_type_arguments(p, command="tune")
     add_scenario_arguments(p, what=(
         " In tune every episode runs this machine; with --randomize each of the --repeats R episodes of a "
         "parameter set draws its own plant (robust tuning: --randomize 20 --repeats 8)."))
@@ -145,6 +148,21 @@ def _check_output_paths(args: argparse.Namespace) -> None:
         raise ConfigError(f"--export and --gains-out are the same file {outputs[1][1]!r}; give two different paths")
 
 
+def _base_space(args: argparse.Namespace, controller: str) -> Any:
+    """The default space, with the interval type-2 footprint for ``--flr-type it2`` (docs/type2.md)."""
+    from .._cliargs import flr_type_from_args
+    from .space import default_space, with_footprint
+
+    kind, fou = flr_type_from_args(args)
+    space = default_space(controller)
+    if kind != "it2":
+        return space
+    names = fou["type_reduction"] or ("km",)
+    if len(names) > 1:
+        raise ConfigError("--type-reduction takes one of km, nt here")
+    return with_footprint(space, names[0], blur=fou["blur"], height=fou["height"])
+
+
 def run_tune(args: argparse.Namespace) -> int:
     """Run ``flexjoint tune``; return the exit status (0, or 130 when interrupted)."""
     from .._cliargs import disturbance_from_args, reference_from_args, scenario_from_args
@@ -152,15 +170,16 @@ def run_tune(args: argparse.Namespace) -> int:
     from ..controllers import load_gains
     from ..plant import load_plant
     from ..simulate import SimConfig
-    from .space import STAGE1_GAINS, SearchSpace, controller_parameters, default_space
+    from .space import STAGE1_GAINS, SearchSpace, controller_parameters, space_from_toml
     from .study import Study, StudyVersionWarning
 
     if args.export_timing and args.export is None:
         raise ConfigError("--export-timing adds columns to the --export file; give --export CSV too")
     _check_output_paths(args)
     controller = args.controller
-    space = (SearchSpace.from_toml(args.space, controller) if args.space
-             else default_space(controller))
+    space = _base_space(args, controller)
+    if args.space:
+        space = space_from_toml(args.space, space) if space.is_it2 else SearchSpace.from_toml(args.space, controller)
     if args.fix_gains is not None:
         if not set(STAGE1_GAINS) <= set(controller_parameters(controller)):
             raise ConfigError(f"--fix-gains fixes kp1, kd1, kp2, kd2; {controller} has none of them")

@@ -528,7 +528,10 @@ class SafeBOTuner(Tuner):
             # Family-aware (classical baselines, docs/baselines.md): the free parameters' columns in the
             # family's packed layout; is_stable_batch passes non-cascade controllers to
             # flexjoint.analysis.family_spectral_radius_batch.
-            self._free = np.array([space.parameter_names.index(n) for n in space.names], dtype=np.int64)
+            # (a shared footprint name, flr1_blur, sets two columns: _src maps columns to free parameters)
+            cols = [(k, c) for k, n in enumerate(space.names) for c in space.columns(n)]
+            self._free = np.array([c for _, c in cols], dtype=np.int64)
+            self._src = np.array([k for k, _ in cols], dtype=np.int64)
             self._base = space.gains_array([{n: float(lo) for n, lo in zip(space.names, space.lower, strict=True)}])[0]
         self._context: dict[str, Any] = {}
         self._engine = SafeBayesTuner(
@@ -579,7 +582,7 @@ class SafeBOTuner(Tuner):
 
         x = np.atleast_2d(np.asarray(x, dtype=np.float64))
         gains = np.repeat(self._base[None, :], x.shape[0], axis=0)
-        gains[:, self._free] = x
+        gains[:, self._free] = x[:, self._src]
         ok = np.asarray(is_stable_batch(
             self.space.controller, gains, margin=self._margin, maps=self._maps, **self._context,
         ))

@@ -21,7 +21,16 @@ parameter                    default box          note
 ``flrN_kd_u``                [-5, -0.1]           Δkd PB singleton
 ``kp``                       [0, 150]             single PD
 ``kd``                       [0, 30]              single PD
+``flrN_blur``                [0, 0.6]             IT2 footprint blur β (both inputs)
+``flrN_height``              [0.4, 1]             IT2 lower height h (both inputs)
 ===========================  ===================  =========================================
+
+Interval type-2 regulators (docs/type2.md) add their footprint: :func:`with_footprint` fixes
+each used regulator's type code ``flrN_it2`` (1: Karnik–Mendel, 2: Nie–Tan) and frees (or
+fixes) one blur ``flrN_blur`` and one lower height ``flrN_height`` per regulator, shared by
+its two inputs; per-input names (``flrN_blur_e``, ``flrN_blur_de``, ``flrN_height_e``,
+``flrN_height_de``) may be given instead. The box contains the type-1 regulator
+(``β = 0, h = 1``).
 
 The classical baselines' default boxes (and the parameters they hold fixed) come from their
 families (``ControllerFamily.search_bounds``, ``search_fixed``; docs/baselines.md).
@@ -49,7 +58,15 @@ import tomllib
 from numpy.typing import NDArray
 
 from .._validate import as_real, check_keys
-from ..controllers import CASCADE, GAIN_FIELDS, ControllerSpec
+from ..controllers import (
+    CASCADE,
+    CASCADE_PARAMS,
+    FOU_SHARED,
+    GAIN_FIELDS,
+    USES_FLR,
+    ControllerSpec,
+    it2_code,
+)
 from ..errors import ConfigError
 from ..families import ControllerFamily, controller_family
 
@@ -60,6 +77,9 @@ __all__ = [
     "controller_parameters",
     "default_space",
     "flr_space",
+    "footprint_parameters",
+    "space_from_toml",
+    "with_footprint",
 ]
 
 #: Default box of every parameter (docs/method.md §5).
@@ -79,6 +99,8 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     },
     "kp": (0.0, 150.0),
     "kd": (0.0, 30.0),
+    **{f"flr{i}_blur{sfx}": (0.0, 0.6) for i in (1, 2) for sfx in ("", "_e", "_de")},
+    **{f"flr{i}_height{sfx}": (0.4, 1.0) for i in (1, 2) for sfx in ("", "_e", "_de")},
 }
 
 #: The cascaded-PD gains that stage 2 and the ablations fix to stage 1's result.
@@ -102,6 +124,38 @@ def controller_parameters(controller: str) -> tuple[str, ...]:
     if family is CASCADE:
         return ControllerSpec.flat_fields(controller)
     return tuple(family.param_names)
+
+
+def footprint_parameters(controller: str) -> tuple[str, ...]:
+    """The footprint names an interval type-2 version of ``controller`` may set (empty without FLRs).
+
+    Per used regulator: ``flrN_it2``, ``flrN_blur_e``, ``flrN_blur_de``, ``flrN_height_e``,
+    ``flrN_height_de`` and the shared ``flrN_blur``, ``flrN_height``.
+
+    Examples
+    --------
+    >>> footprint_parameters("pd-fuzzy")
+    ('flr2_it2', 'flr2_blur_e', 'flr2_blur_de', 'flr2_height_e', 'flr2_height_de', 'flr2_blur', 'flr2_height')
+    """
+    family = controller_family(controller)
+    if family is not CASCADE:
+        return ()
+    out: list[str] = []
+    for f, used in zip(("flr1", "flr2"), USES_FLR[controller], strict=True):
+        if used:
+            out += [n for n in CASCADE_PARAMS[len(GAIN_FIELDS):] if n.startswith(f + "_")]
+            out += [n for n in FOU_SHARED if n.startswith(f + "_")]
+    return tuple(out)
+
+
+def _expand_shared(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``flrN_blur`` / ``flrN_height`` replaced by their two per-input names."""
+    out = {k: v for k, v in values.items() if k not in FOU_SHARED}
+    for k, pair in FOU_SHARED.items():
+        if k in values:
+            for n in pair:
+                out[n] = values[k]
+    return out
 
 
 def _family(controller: str) -> ControllerFamily:
@@ -142,10 +196,10 @@ class SearchSpace:
     fixed: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        order = self.parameter_names
         if not isinstance(self.bounds, Mapping) or not isinstance(self.fixed, Mapping):
             raise ConfigError("search space bounds and fixed values must be mappings of names")
-        used = controller_parameters(self.controller)
+        order = self._order
+        used = controller_parameters(self.controller) + (footprint_parameters(self.controller) if self.is_it2 else ())
         for where, names in (("bounds", self.bounds), ("fixed parameters", self.fixed)):
             unknown = [n for n in names if n not in order]
             if unknown:
@@ -162,13 +216,15 @@ class SearchSpace:
         both = [n for n in self.bounds if n in self.fixed]
         if both:
             raise ConfigError(f"parameter(s) {', '.join(map(repr, both))} are both free and fixed")
-        missing = [n for n in used if n not in self.bounds and n not in self.fixed]
+        missing = [n for n in controller_parameters(self.controller) if n not in self.bounds and n not in self.fixed]
         if missing:
             raise ConfigError(
                 f"controller {self.controller!r} needs bounds or fixed values for {', '.join(missing)}"
             )
         if not self.bounds:
             raise ConfigError("the search space has no free parameter; leave at least one unfixed")
+        if self.is_it2:
+            self._check_footprint()
         bounds: dict[str, tuple[float, float]] = {}
         for n in _ordered(self.bounds, order):
             pair = self.bounds[n]
@@ -185,8 +241,60 @@ class SearchSpace:
         fixed = {n: as_real(f"fixed value of {n}", self.fixed[n]) for n in _ordered(self.fixed, order)}
         object.__setattr__(self, "bounds", bounds)
         object.__setattr__(self, "fixed", fixed)
+        if self.is_it2:
+            self._check_footprint_ranges()
+
+    def _check_footprint(self) -> None:
+        """Every used regulator of an IT2 space: a fixed type code 1 or 2, its blur and height determined."""
+        names = {**self.bounds, **self.fixed}
+        for f, used in zip(("flr1", "flr2"), USES_FLR[self.controller], strict=True):
+            if not used:
+                continue
+            code = f"{f}_it2"
+            if code in self.bounds:
+                raise ConfigError(f"{code} (the type reduction) is not tuned; fix it to 1 (km) or 2 (nt)")
+            if code not in self.fixed or self.fixed[code] not in (1.0, 2.0):
+                raise ConfigError(f"an interval type-2 search space fixes {code} to 1 (km) or 2 (nt)")
+            for what in ("blur", "height"):
+                shared = f"{f}_{what}"
+                pair = FOU_SHARED[shared]
+                given = [n for n in pair if n in names]
+                if shared in names and given:
+                    raise ConfigError(f"give {shared} or {', '.join(pair)} in a search space, not both")
+                if shared not in names and len(given) != 2:
+                    raise ConfigError(f"an interval type-2 search space needs bounds or a value of {shared} "
+                                      f"(or of both {', '.join(pair)})")
+
+    def _check_footprint_ranges(self) -> None:
+        """Footprint boxes and values inside the valid ranges: blur in [0, 1), height in (0, 1]."""
+        from ..fuzzy_it2 import check_blur, check_height
+
+        for n in self.bounds:
+            if "_blur" in n or "_height" in n:
+                check = check_blur if "_blur" in n else check_height
+                lo, hi = self.bounds[n]
+                check(f"lower bound of {n}", lo)
+                check(f"upper bound of {n}", hi)
+        for n, v in self.fixed.items():
+            if "_blur" in n:
+                check_blur(n, v)
+            elif "_height" in n:
+                check_height(n, v)
 
     # ----------------------------------------------------------------- views
+    @property
+    def is_it2(self) -> bool:
+        """Whether the space sets interval type-2 footprints (names from :func:`footprint_parameters`)."""
+        if controller_family(self.controller) is not CASCADE:
+            return False
+        extra = set(CASCADE_PARAMS[len(GAIN_FIELDS):]) | set(FOU_SHARED)
+        return any(n in extra for n in (*self.bounds, *self.fixed))
+
+    @property
+    def _order(self) -> tuple[str, ...]:
+        """Order of the names a space may hold: the packed names, then the shared footprint names."""
+        return self.parameter_names + (tuple(FOU_SHARED) if self.is_it2 else ())
+
     @property
     def family(self) -> ControllerFamily:
         """The controller's family (:class:`flexjoint.families.ControllerFamily`)."""
@@ -196,9 +304,17 @@ class SearchSpace:
     def parameter_names(self) -> tuple[str, ...]:
         """The family's packed parameter names: the columns of :meth:`gains_array`.
 
-        :data:`GAIN_FIELDS` for the paper's controllers, the family's ``param_names`` otherwise.
+        :data:`GAIN_FIELDS` for the paper's controllers (:data:`CASCADE_PARAMS` for an
+        interval type-2 space), the family's ``param_names`` otherwise.
         """
+        if self.is_it2:
+            return CASCADE_PARAMS
         return tuple(self.family.param_names)
+
+    def columns(self, name: str) -> tuple[int, ...]:
+        """The :attr:`parameter_names` columns parameter ``name`` sets (two for ``flr1_blur`` …)."""
+        order = self.parameter_names
+        return tuple(order.index(n) for n in FOU_SHARED.get(name, (name,)))
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -251,8 +367,11 @@ class SearchSpace:
         return {n: float(v) for n, v in zip(self.bounds, vals, strict=True)}
 
     def full(self, params: Mapping[str, float]) -> dict[str, float]:
-        """Free and fixed parameters together, in the family's packed order."""
-        merged = {**self.fixed, **self.check_params(params)}
+        """Free and fixed parameters together, in the family's packed order.
+
+        Shared footprint names (``flr1_blur``) come out as their two per-input columns.
+        """
+        merged = _expand_shared({**self.fixed, **self.check_params(params)})
         return {n: merged[n] for n in _ordered(merged, self.parameter_names)}
 
     def spec(self, params: Mapping[str, float]) -> Any:
@@ -288,20 +407,25 @@ class SearchSpace:
         A controller object (:class:`ControllerSpec`, a baseline spec: anything with
         ``flat()``) contributes only the parameters this space's controller uses.
         """
+        allowed = controller_parameters(self.controller) + footprint_parameters(self.controller)
         if not isinstance(values, Mapping) and callable(getattr(values, "flat", None)):
-            used = controller_parameters(self.controller)
-            vals = {k: v for k, v in values.flat().items() if k in used}
+            vals = {k: v for k, v in values.flat().items() if k in allowed}
         else:
             vals = dict(values)
-        check_keys("fixed parameters", vals, controller_parameters(self.controller))
-        bounds = {n: b for n, b in self.bounds.items() if n not in vals}
-        fixed = {**self.fixed, **vals}
-        return SearchSpace(self.controller, bounds, fixed)
+        check_keys("fixed parameters", vals, allowed)
+        freed = set(vals) | {n for k in vals if k in FOU_SHARED for n in FOU_SHARED[k]}
+        freed |= {k for k, pair in FOU_SHARED.items() if any(n in vals for n in pair)}
+        bounds = {n: b for n, b in self.bounds.items() if n not in freed}
+        fixed = {n: v for n, v in self.fixed.items() if n not in freed}
+        return SearchSpace(self.controller, bounds, {**fixed, **vals})
 
     def with_bounds(self, bounds: Mapping[str, tuple[float, float]]) -> SearchSpace:
         """A copy with some bounds replaced (names may also be freed from :attr:`fixed`)."""
-        new = {**self.bounds, **dict(bounds)}
-        fixed = {n: v for n, v in self.fixed.items() if n not in bounds}
+        given = dict(bounds)
+        freed = set(given) | {n for k in given if k in FOU_SHARED for n in FOU_SHARED[k]}
+        freed |= {k for k, pair in FOU_SHARED.items() if any(n in given for n in pair)}
+        new = {**{n: b for n, b in self.bounds.items() if n not in freed}, **given}
+        fixed = {n: v for n, v in self.fixed.items() if n not in freed}
         return SearchSpace(self.controller, new, fixed)
 
     # -------------------------------------------------------- serialization
@@ -339,32 +463,10 @@ class SearchSpace:
 
         Parameters not named in the file keep their :func:`default_space` box; a name
         in ``[fixed]`` is removed from the free parameters. A name in both tables is a
-        :class:`~flexjoint.errors.ConfigError`.
+        :class:`~flexjoint.errors.ConfigError`. :func:`space_from_toml` applies a file to
+        another base space (an interval type-2 one).
         """
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text("utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"search-space file {str(p)!r} not found") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"cannot read search-space file {str(p)!r}: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"search-space file {str(p)!r} is not valid TOML: {exc}") from None
-        check_keys(f"search-space file {str(p)!r}", data, ("bounds", "fixed"))
-        base = default_space(controller)
-        bounds = data.get("bounds", {})
-        fixed = data.get("fixed", {})
-        if not isinstance(bounds, Mapping) or not isinstance(fixed, Mapping):
-            raise ConfigError(f"search-space file {str(p)!r}: [bounds] and [fixed] must be tables")
-        both = [n for n in bounds if n in fixed]
-        if both:
-            raise ConfigError(
-                f"search-space file {str(p)!r}: {', '.join(map(repr, both))} "
-                f"{'is' if len(both) == 1 else 'are'} in both [bounds] and [fixed]; a parameter is either "
-                "free (give its [bounds]) or fixed (give its [fixed] value), so remove it from one table"
-            )
-        space = base.with_bounds(bounds) if bounds else base
-        return space.fix(fixed) if fixed else space
+        return space_from_toml(path, default_space(controller))
 
     def summary(self) -> str:
         """One line per parameter."""
@@ -447,3 +549,92 @@ def flr_space(
         raise ConfigError(f"stage-1 gains are missing {', '.join(missing)}")
     vals = {n: as_real(f"stage-1 gain {n}", flat[n]) for n in STAGE1_GAINS}
     return default_space(controller, bounds=bounds, fixed=vals)
+
+
+def with_footprint(
+    space: SearchSpace,
+    type_reduction: str = "km",
+    *,
+    blur: float | None = None,
+    height: float | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+) -> SearchSpace:
+    """The interval type-2 version of a fuzzy controller's space: the footprint added.
+
+    Every regulator the controller uses gets its type code ``flrN_it2`` fixed (1: ``km``,
+    2: ``nt``) and one blur ``flrN_blur`` and one lower height ``flrN_height`` (shared by
+    its two inputs): free over their default boxes (:data:`DEFAULT_BOUNDS`, which contain
+    the type-1 corner ``β = 0, h = 1``), or fixed when ``blur`` / ``height`` is given. The
+    rest of ``space`` (stage 1's fixed gains, the FLR bounds' boxes) is kept.
+
+    Parameters
+    ----------
+    space : SearchSpace
+        A space of ``fuzzy-fuzzy``, ``fuzzy-pd`` or ``pd-fuzzy``.
+    type_reduction : {"km", "nt"}
+    blur, height : float, optional
+        Hold ``β`` (in ``[0, 1)``) or ``h`` (in ``(0, 1]``) at this value for every regulator.
+    bounds : mapping, optional
+        Boxes replacing the footprint defaults (``flr1_blur``, …).
+
+    Examples
+    --------
+    >>> s = with_footprint(flr_space("pd-fuzzy", {"kp1": 52.19, "kd1": 10.18, "kp2": 144.5, "kd2": 8.636}), "nt")
+    >>> s.names, s.fixed["flr2_it2"]
+    (('flr2_kp_l', 'flr2_kp_u', 'flr2_kd_l', 'flr2_kd_u', 'flr2_blur', 'flr2_height'), 2.0)
+    """
+    from ..fuzzy_it2 import Footprint, check_blur, check_height
+
+    regs = [f for f, used in zip(("flr1", "flr2"), USES_FLR.get(space.controller, (False, False)), strict=True)
+            if used]
+    if controller_family(space.controller) is not CASCADE or not regs:
+        raise ConfigError(f"interval type-2 regulators need a fuzzy controller (fuzzy-fuzzy, fuzzy-pd, pd-fuzzy), "
+                          f"not {space.controller!r}")
+    code = it2_code(Footprint(type_reduction=type_reduction))
+    new_bounds: dict[str, tuple[float, float]] = {}
+    fixed: dict[str, float] = {}
+    for f in regs:
+        fixed[f"{f}_it2"] = code
+        for what, value, check in (("blur", blur, check_blur), ("height", height, check_height)):
+            name = f"{f}_{what}"
+            if value is None:
+                new_bounds[name] = (bounds or {}).get(name, DEFAULT_BOUNDS[name])
+            else:
+                fixed[name] = check(what, value)
+    drop = set(footprint_parameters(space.controller))
+    return SearchSpace(
+        space.controller,
+        {**{n: b for n, b in space.bounds.items() if n not in drop}, **new_bounds},
+        {**{n: v for n, v in space.fixed.items() if n not in drop}, **fixed},
+    )
+
+
+def space_from_toml(path: str | Path, base: SearchSpace) -> SearchSpace:
+    """A space file (``[bounds]``, ``[fixed]``; see :meth:`SearchSpace.from_toml`) applied to ``base``.
+
+    ``tune --flr-type it2 --space FILE`` reads its file onto the interval type-2 space of
+    :func:`with_footprint`.
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text("utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"search-space file {str(p)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read search-space file {str(p)!r}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"search-space file {str(p)!r} is not valid TOML: {exc}") from None
+    check_keys(f"search-space file {str(p)!r}", data, ("bounds", "fixed"))
+    bounds = data.get("bounds", {})
+    fixed = data.get("fixed", {})
+    if not isinstance(bounds, Mapping) or not isinstance(fixed, Mapping):
+        raise ConfigError(f"search-space file {str(p)!r}: [bounds] and [fixed] must be tables")
+    both = [n for n in bounds if n in fixed]
+    if both:
+        raise ConfigError(
+            f"search-space file {str(p)!r}: {', '.join(map(repr, both))} "
+            f"{'is' if len(both) == 1 else 'are'} in both [bounds] and [fixed]; a parameter is either "
+            "free (give its [bounds]) or fixed (give its [fixed] value), so remove it from one table"
+        )
+    space = base.with_bounds(bounds) if bounds else base
+    return space.fix(fixed) if fixed else space
