@@ -14,7 +14,10 @@ prediction). The loops run in interleaved rounds; the best round of each is kept
 are the thread's CPU time (``time.thread_time``), so the time the process waits for a
 core on a shared machine is not counted; cache and memory contention still is.
 
-The episode-level effect is predicted from the per-call difference: a fuzzy-fuzzy
+Whole episodes are timed too: type-1, IT2-KM and IT2-NT fuzzy-fuzzy batches through
+``simulate_batch`` (serial, uniform disturbance, the compiled kernel with the IT2 engine
+inlined), in the same rounds; their ratios are the targets (KM ≤ 2×, NT ≤ 1.3× type-1).
+The episode-level effect is also predicted from the per-call difference: a fuzzy-fuzzy
 episode evaluates ``2 × n_control = 400`` regulators, so
 
     predicted episode ratio = (t_episode + 400 (t_IT2 − t_T1)) / t_episode,
@@ -93,10 +96,10 @@ def uniform_inputs(steps: int) -> np.ndarray:
 
 
 class EpisodeBatch:
-    """A serial type-1 fuzzy-fuzzy batch through ``simulate_batch`` (uniform disturbance)."""
+    """A serial fuzzy-fuzzy batch through ``simulate_batch`` (uniform disturbance)."""
 
-    def __init__(self, batch: int) -> None:
-        self.spec = paper_preset("fuzzy-fuzzy")
+    def __init__(self, batch: int, spec=None) -> None:
+        self.spec = paper_preset("fuzzy-fuzzy") if spec is None else spec
         self.seeds = np.arange(batch)
         simulate_batch(self.spec, seeds=self.seeds[:2], disturbance="uniform", parallel=False)
 
@@ -135,20 +138,29 @@ def main(argv: list[str] | None = None) -> int:
     # Every round times each loop on each input set and the type-1 episode batch, so that
     # all the best-of-rounds figures come from the same stretches of a shared machine.
     batch = 128 if args.quick else 512
-    episodes = EpisodeBatch(batch)
+    episodes = {
+        "type-1": EpisodeBatch(batch),
+        "IT2-KM": EpisodeBatch(batch, spec.with_footprint(Footprint(fp.blur_e, fp.blur_de, fp.height_e,
+                                                                    fp.height_de, "km"))),
+        "IT2-NT": EpisodeBatch(batch, spec.with_footprint(Footprint(fp.blur_e, fp.blur_de, fp.height_e,
+                                                                    fp.height_de, "nt"))),
+    }
     best = {(s, n): math.inf for s in inputs for n in loops}
-    best_episode = math.inf
+    best_ep = dict.fromkeys(episodes, math.inf)
     for _ in range(rounds):
         for set_name, x in inputs.items():
             for name, fn in loops.items():
                 t = time.thread_time()
                 fn(x)
                 best[set_name, name] = min(best[set_name, name], time.thread_time() - t)
-        t = time.thread_time()
-        episodes()
-        best_episode = min(best_episode, time.thread_time() - t)
+        for name, run in episodes.items():  # whole episodes in the kernel, side by side
+            t = time.thread_time()
+            run()
+            best_ep[name] = min(best_ep[name], time.thread_time() - t)
     per_call = {s: {n: best[s, n] / evaluations for n in loops} for s in inputs}
-    episode = best_episode / batch
+    per_episode = {n: v / batch for n, v in best_ep.items()}
+    episode = per_episode["type-1"]
+    measured = {n: per_episode[n] / episode for n in ("IT2-KM", "IT2-NT")}
     calls = 2 * SimConfig().n_control
     ep = per_call["episode inputs"]
     predicted = {name: (episode + calls * (ep[name] - ep["type-1"])) / episode for name in ("IT2-KM", "IT2-NT")}
@@ -159,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
             "evaluations": evaluations, "footprint": fp.to_dict(),
             "ns_per_call": {s: {n: v * 1e9 for n, v in d.items()} for s, d in per_call.items()},
             "type1_episode_us": episode * 1e6, "regulator_calls_per_episode": calls,
+            "episode_us": {n: v * 1e6 for n, v in per_episode.items()},
+            "episode_ratio": measured,
             "predicted_episode_ratio": predicted, "load_average": load,
         }, indent=2))
         return 0
@@ -176,10 +190,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"    {name:<8} {v * 1e9:7.1f} ns/call   x{v / d['type-1']:.2f} type-1")
     print(f"\n  type-1 fuzzy-fuzzy episode (simulate_batch, serial): {episode * 1e6:.1f} µs, "
           f"{calls} regulator calls ({calls * ep['type-1'] * 1e6:.1f} µs of it in type-1 regulators)")
+    print("\n  whole fuzzy-fuzzy episodes in the kernel (simulate_batch, serial, uniform disturbance):")
+    for name, v in per_episode.items():
+        print(f"    {name:<8} {v * 1e6:7.1f} µs/episode")
     for name, target in (("IT2-KM", TARGET_KM), ("IT2-NT", TARGET_NT)):
-        ok = predicted[name] <= target
-        print(f"  predicted {name} episode / type-1 episode: {predicted[name]:.2f}   "
-              f"target <= {target}  {'ok' if ok else 'MISSED'}")
+        ok = measured[name] <= target
+        print(f"  {name} episode / type-1 episode: {measured[name]:.2f} measured "
+              f"({predicted[name]:.2f} predicted from the per-call times)   target <= {target}  "
+              f"{'ok' if ok else 'MISSED'}")
     print("\nrerun: PYTHONPATH=src python benchmarks/bench_it2.py" + (" --quick" if args.quick else ""))
     return 0
 

@@ -16,11 +16,11 @@ FIGURES = [
     "convergence_stage1", "convergence_stage2",
     *(f"{kind}_{sig}" for kind in ("step", "sine") for sig in ("x1", "e1", "x3", "x3d", "u", "flr")),
     "single_pd", "ablation_x1", "better_tuning_x1",
-    "membership_e", "membership_de", "rules_kp", "rules_kd",
+    "membership_e", "membership_de", "rules_kp", "rules_kd", "membership_it2",
     "conventions", "integrator_free_oscillation", "roa_x1_x2",
 ]
 TABLES = ["tuned_values", "ablation_costs", "step_metrics", "stability", "paper_comparison", "conventions",
-          "integrators", "integrator_costs"]
+          "integrators", "integrator_costs", "it2_ablation"]
 
 
 def test_every_promised_file(quick_run: Path) -> None:
@@ -46,6 +46,15 @@ def test_results_agree_with_direct_calls(quick_run: Path) -> None:
         direct = simulate(spec)
         got = ev["published"][name]["cost_step"]
         assert (got is None and direct.diverged) or got == direct.cost, name
+    # The interval type-2 ablation rows: the published bounds with the default footprint.
+    from flexjoint.fuzzy_it2 import Footprint
+
+    assert len(res["it2_ablation"]) == 6
+    for row, e in res["it2_ablation"].items():
+        name, kind = row.split("/")
+        spec = paper_preset(name).with_footprint(Footprint(type_reduction=kind.removeprefix("it2-")))
+        assert simulate(spec).cost == e["cost_step"], row
+        assert e["gains"] == spec.to_mapping()
     # Tuned values in results.json re-simulate to the reported costs.
     for key in ("paper_protocol", "flexjoint"):
         for name in ("pd-pd", "fuzzy-fuzzy"):

@@ -225,10 +225,11 @@ def _tune(opts: ReproduceOptions, run: _Run) -> _TuningJob:
 # --------------------------------------------------------------------------- evaluation
 
 
-def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int]) -> dict[str, dict[str, Any]]:
-    """Costs and step metrics of each controller of one parameter set."""
+def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int],
+              names: Sequence[str] = CONTROLLERS) -> dict[str, dict[str, Any]]:
+    """Costs and step metrics of each controller of one parameter set (rows ``names`` of ``specs``)."""
     out: dict[str, dict[str, Any]] = {}
-    for name in CONTROLLERS:
+    for name in names:
         spec = specs[name]
         step = simulate(spec)
         sine = simulate(spec, reference="sine")
@@ -255,6 +256,22 @@ def _evaluate(specs: dict[str, ControllerSpec], seeds: list[int]) -> dict[str, d
 
 def _all_specs_published() -> dict[str, ControllerSpec]:
     return {name: paper_preset(name) for name in CONTROLLERS}
+
+
+#: Interval type-2 rows of the ablation (docs/type2.md): the fuzzy variants with the paper's FLR
+#: bounds and the default footprint, Karnik–Mendel and Nie–Tan; evaluated, not tuned.
+IT2_ROWS: tuple[str, ...] = tuple(f"{n}/it2-{tr}" for n in ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy")
+                                  for tr in ("km", "nt"))
+
+
+def _it2_specs_published() -> dict[str, ControllerSpec]:
+    from .fuzzy_it2 import Footprint
+
+    out = {}
+    for row in IT2_ROWS:
+        name, kind = row.split("/")
+        out[row] = paper_preset(name).with_footprint(Footprint(type_reduction=kind.split("-")[1]))
+    return out
 
 
 # --------------------------------------------------------------------------- figures
@@ -433,9 +450,10 @@ def _better_tuning_figure(run: _Run, specs: dict[str, dict[str, ControllerSpec]]
 
 def _fuzzy_figures(run: _Run) -> dict[str, str]:
     from .fuzzy import DE_DOMAIN, E_DOMAIN, KD_RULES, KP_RULES
-    from .plots import plot_membership, plot_rule_table
+    from .plots import plot_membership, plot_membership_it2, plot_rule_table
 
     return {
+        "membership_it2": run.fig(plot_membership_it2(run.out / "membership_it2", formats=("png", "svg"))),
         "membership_e": run.fig(plot_membership(
             E_DOMAIN, run.out / "membership_e", xlabel="angle error e (rad)",
             title="membership functions of e1, e3", formats=("png", "svg"))),
@@ -486,6 +504,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         published = _all_specs_published()
         run.log("[reproduce] published values: evaluation, analysis, figures, comparison with the paper …")
         ev_published = _evaluate(published, seeds)
+        ev_it2 = _evaluate(_it2_specs_published(), seeds, IT2_ROWS)
         job.check()
         stab_published = _stability({"published": published})["published"]
         figures: dict[str, Any] = {}
@@ -548,6 +567,7 @@ def reproduce(opts: ReproduceOptions, log: Callable[[str], None] | None = None) 
         "tuned_values": {key: {n: group[n].to_mapping() for n in CONTROLLERS} for key, group in specs.items()},
         "studies": studies,
         "evaluation": evaluation,
+        "it2_ablation": ev_it2,
         "stability": stability,
         "certificate": certificate,
         "fuzzy_vs_pd": _fuzzy_vs_pd(evaluation, specs, protocol, opts),
@@ -778,6 +798,12 @@ def _write_tables(run: _Run, results: dict[str, Any]) -> None:
     run.table("ablation_costs", ["controller", *(f"{k}_{m}" for k in SETS for m in ("step", "step_uniform_mean"))],
               [[n, *(ev[k][n][m] for k in SETS for m in ("cost_step", "cost_step_uniform_mean"))]
                for n in CONTROLLERS])
+    it2 = results["it2_ablation"]
+    run.table("it2_ablation", ["controller", "published_step", "published_step_uniform_mean",
+                               "published_step_uniform_std", "type1_step", "type1_step_uniform_mean"],
+              [[row, it2[row]["cost_step"], it2[row]["cost_step_uniform_mean"], it2[row]["cost_step_uniform_std"],
+                ev["published"][row.split("/")[0]]["cost_step"],
+                ev["published"][row.split("/")[0]]["cost_step_uniform_mean"]] for row in IT2_ROWS])
     run.table("step_metrics", ["set", "controller", "cost", "overshoot_pct", "settling_time_s",
                                "final_error", "peak_torque"],
               [[k, n, ev[k][n]["cost_step"], ev[k][n]["step_overshoot_pct"], ev[k][n]["step_settling_time_s"],

@@ -278,6 +278,8 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
                key=lambda c: ev["published"][c]["cost_step_uniform_mean"])
     add(f"Among the four cascaded variants with the published values, the lowest mean cost under "
         f"disturbance is {PAPER_NAMES[best]} ({_f(ev['published'][best]['cost_step_uniform_mean'])} rad).\n")
+    if "it2_ablation" in r:
+        _it2_ablation(add, r)
 
     # ------------------------------------------------------------------ stability
     add("## 6. Stability analysis\n")
@@ -320,6 +322,11 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     add(_img(ff["membership_e"], "membership e") + "\n")
     add(_img(ff["membership_de"], "membership de") + "\n")
     add(_img(ff["rules_kp"], "rules kp") + " " + _img(ff["rules_kd"], "rules kd") + "\n")
+    if "membership_it2" in ff:
+        add(_img(ff["membership_it2"], "interval type-2 membership functions") + "\n")
+        add("Interval type-2 terms (docs/type2.md) with the default footprint (blur β = 0.25, lower height "
+            "h = 0.75): upper (solid) and lower (dashed) memberships, the footprint of uncertainty shaded, "
+            "the type-1 triangles dotted. The ablation (§5) evaluates the IT2 regulators with them.\n")
 
     # ------------------------------------------------------------------ better tuning
     add("## 8. What better tuning achieves\n")
@@ -359,6 +366,29 @@ def write_report(out: Path, r: dict[str, Any]) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def _it2_ablation(add: Any, r: dict[str, Any]) -> None:
+    """The interval type-2 rows of the ablation: the paper's FLR bounds with the default footprint."""
+    it2 = r["it2_ablation"]
+    pub = r["evaluation"]["published"]
+    rows = []
+    for row, e in it2.items():
+        base = pub[row.split("/")[0]]
+        rows.append([row, e["cost_step"], base["cost_step"], e["cost_step_uniform_mean"],
+                     e["cost_step_uniform_std"], base["cost_step_uniform_mean"],
+                     _pct_lower(e["cost_step_uniform_mean"], base["cost_step_uniform_mean"])])
+    add("Interval type-2 regulators (docs/type2.md), evaluated with the published FLR bounds and the default "
+        "footprint (β = 0.25, h = 0.75), not tuned; the same seeds as above:\n")
+    add(_table(["row", "J", "type-1 J", "mean J, uniform", "std", "type-1 mean J, uniform", "IT2 vs type-1"],
+               rows) + "\n")
+    finite = {k: v["cost_step_uniform_mean"] for k, v in it2.items() if v["cost_step_uniform_mean"] is not None}
+    if finite:
+        better = [k for k, v in finite.items() if pub[k.split("/")[0]]["cost_step_uniform_mean"] is not None
+                  and v < pub[k.split("/")[0]]["cost_step_uniform_mean"]]
+        add(f"With untuned footprints, {len(better)} of the {len(finite)} IT2 rows have a lower mean cost under "
+            "disturbance than their type-1 row. `benchmarks/compare_it2.py` compares type-1 and IT2 each tuned "
+            "with the same tuner and budget (docs/type2.md).\n")
 
 
 def single_pd_words(info: dict[str, Any]) -> str:

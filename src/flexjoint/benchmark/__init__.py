@@ -18,7 +18,7 @@ Examples
 
 from __future__ import annotations
 
-from .entries import BenchmarkEntry, StudyTuning, benchmark_entries, register_entry
+from .entries import BenchmarkEntry, StudyTuning, benchmark_entries, it2_entries, register_entry
 from .report import commentary, summary_table
 from .runner import (
     OUTPUT_FILES,
@@ -46,6 +46,7 @@ __all__ = [
     "benchmark_entries",
     "commentary",
     "evaluate",
+    "it2_entries",
     "register_entry",
     "run_benchmark",
     "run_benchmark_cli",

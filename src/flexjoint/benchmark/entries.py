@@ -9,12 +9,22 @@ the paper's five controllers, then every other registered controller family's co
 (:func:`flexjoint.families.controller_names`, e.g. the classical baselines), then the
 entries registered here.
 
-Example (an interval type-2 row)::
+Interval type-2 rows (``fuzzy-fuzzy/it2-km``, ``pd-fuzzy/it2-nt``, …; docs/type2.md) come
+from :func:`it2_entries` (``flexjoint benchmark --flr-type it2``): the fuzzy controllers with
+IT2 regulators, tuned like their type-1 rows (stage 2 after pd-pd, the same tuner and
+budget) with the footprint in the search space, and "published" gains = the paper's FLR
+bounds with the default footprint.
+
+Example (a row of one's own)::
 
     from flexjoint.benchmark import BenchmarkEntry, StudyTuning, register_entry
+    from flexjoint.tuning import flr_space
+    from flexjoint.tuning.space import with_footprint
     register_entry(BenchmarkEntry(
-        name="fuzzy-fuzzy/it2-km", controller="fuzzy-fuzzy-it2",
-        tuning=StudyTuning(space=lambda tuned: my_it2_space(tuned["pd-pd"]), after=("pd-pd",)),
+        name="fuzzy-fuzzy/it2-km-wide", controller="fuzzy-fuzzy",
+        tuning=StudyTuning(space=lambda tuned: with_footprint(flr_space("fuzzy-fuzzy", tuned["pd-pd"]), "km",
+                                                              bounds={"flr1_blur": (0.0, 0.9)}),
+                           after=("pd-pd",)),
     ))
 """
 
@@ -30,6 +40,7 @@ __all__ = [
     "BenchmarkEntry",
     "StudyTuning",
     "benchmark_entries",
+    "it2_entries",
     "register_entry",
 ]
 
@@ -219,3 +230,33 @@ def benchmark_entries() -> tuple[BenchmarkEntry, ...]:
     order = [e.name for e in _builtin_entries()] + [n for n in _REGISTERED if n not in
                                                       {e.name for e in _builtin_entries()}]
     return tuple(rows[n] for n in order)
+
+
+def it2_entries(
+    type_reductions: tuple[str, ...] = ("km",), *, blur: float | None = None, height: float | None = None,
+) -> list[BenchmarkEntry]:
+    """Interval type-2 rows of the three fuzzy controllers, one per type reduction.
+
+    Parameters
+    ----------
+    type_reductions : tuple of {"km", "nt"}
+        Rows ``<controller>/it2-<tr>`` for each.
+    blur, height : float, optional
+        Hold the footprint's ``β`` / ``h`` at this value in tuning and in the published
+        gains; otherwise they are tuned with the FLR bounds (:func:`flexjoint.tuning.space.with_footprint`)
+        and the published gains take the defaults (docs/type2.md).
+    """
+    from ..controllers import paper_preset
+    from ..fuzzy_it2 import DEFAULT_BLUR, DEFAULT_HEIGHT, Footprint
+    from ..tuning.space import flr_space, with_footprint
+
+    def published(name: str, tr: str) -> Callable[[], Any]:
+        fou = Footprint.of(DEFAULT_BLUR if blur is None else blur, DEFAULT_HEIGHT if height is None else height, tr)
+        return lambda: paper_preset(name).with_footprint(fou)
+
+    def stage2(name: str, tr: str) -> Callable[[Mapping[str, Any]], Any]:
+        return lambda tuned: with_footprint(flr_space(name, tuned["pd-pd"]), tr, blur=blur, height=height)
+
+    return [BenchmarkEntry(f"{name}/it2-{tr}", name, published(name, tr),
+                           StudyTuning(stage2(name, tr), after=("pd-pd",), budget=1))
+            for tr in type_reductions for name in ("fuzzy-fuzzy", "fuzzy-pd", "pd-fuzzy")]

@@ -101,6 +101,9 @@ class BenchmarkOptions:
         Where the evaluation batches run (:func:`flexjoint.robustness.run_batch`).
     progress : bool
         Progress bars and log lines on standard error.
+    it2 : mapping, optional
+        Interval type-2 rows (:func:`~flexjoint.benchmark.it2_entries`): ``{"type_reduction":
+        ("km", …), "blur": β or None, "height": h or None}`` (``--flr-type it2``); ``None``: none.
     """
 
     output: Path = Path("flexjoint-benchmark")
@@ -114,6 +117,7 @@ class BenchmarkOptions:
     workers: int | None = None
     scheduler: Any = None
     progress: bool = True
+    it2: Any = None
 
     def __post_init__(self) -> None:
         from ..simulate import MAX_SEED
@@ -522,11 +526,19 @@ def _prepare(opts: BenchmarkOptions) -> tuple[Any, Path]:
     return out, study_dir
 
 
-def _select_entries() -> tuple[list[BenchmarkEntry], dict[str, str]]:
+def _select_entries(opts: BenchmarkOptions | None = None) -> tuple[list[BenchmarkEntry], dict[str, str]]:
     """The rows that run here, and the reason each other row is skipped."""
+    from .entries import it2_entries
+
     entries: list[BenchmarkEntry] = []
     skipped: dict[str, str] = {}
-    for e in benchmark_entries():
+    rows = list(benchmark_entries())
+    if opts is not None and opts.it2 is not None:
+        names = {e.name for e in rows}
+        rows += [e for e in it2_entries(tuple(opts.it2.get("type_reduction") or ("km",)),
+                                        blur=opts.it2.get("blur"), height=opts.it2.get("height"))
+                 if e.name not in names]
+    for e in rows:
         reason = e.available()
         if reason is None and isinstance(e.tuning, StudyTuning) and not e.tuning.after:
             try:
@@ -672,7 +684,7 @@ def run_benchmark(opts: BenchmarkOptions, log: Callable[[str], None] | None = No
     out, study_dir = _prepare(opts)
     cfg = SimConfig()
     scenarios = _scenarios(opts)
-    entries, skipped = _select_entries()
+    entries, skipped = _select_entries(opts)
 
     t0 = time.perf_counter()
     state = _tune(entries, opts, study_dir, say)
@@ -708,6 +720,9 @@ def run_benchmark(opts: BenchmarkOptions, log: Callable[[str], None] | None = No
             "failure_threshold": uncontrolled_cost("step", cfg), "failure_band": FAIL_BAND,
             "tuning_disturbance": "uniform",
             "workers": opts.n_workers,
+            **({} if opts.it2 is None else {"it2": {
+                "type_reduction": list(opts.it2.get("type_reduction") or ("km",)),
+                "blur": opts.it2.get("blur"), "height": opts.it2.get("height")}}),
         },
         "scenarios": {n: sc.to_dict() for n, sc in scenarios.items()},
         "controllers": {e.name: {"controller": e.controller, "paper": e.paper,
@@ -753,32 +768,38 @@ def add_benchmark_arguments(p: argparse.ArgumentParser) -> None:
                    help="run the evaluation batches on Dask: local:N worker processes started for the run, or "
                         "a running scheduler (docs/distributed.md); results are identical to in-process "
                         "(default: this process)")
+    from .._cliargs import add_flr_type_arguments
+
+    add_flr_type_arguments(p, command="benchmark")
     add_scenario_arguments(p, what=" In benchmark they describe one more scenario column.")
 
 
-def _run_cli(args: argparse.Namespace, extra: Any, scheduler: Any) -> tuple[dict[str, Any], BenchmarkOptions]:
+def _run_cli(args: argparse.Namespace, extra: Any, scheduler: Any, it2: Any = None,
+             ) -> tuple[dict[str, Any], BenchmarkOptions]:
     opts = BenchmarkOptions(
         output=Path(args.output), quick=args.quick, seed=args.seed, budget=args.budget, episodes=args.episodes,
-        repeats=args.repeats, extra_scenario=extra, progress=not args.no_progress, scheduler=scheduler,
+        repeats=args.repeats, extra_scenario=extra, progress=not args.no_progress, scheduler=scheduler, it2=it2,
     )
     return run_benchmark(opts), opts
 
 
 def run_benchmark_cli(args: argparse.Namespace) -> int:
     """Entry point of ``flexjoint benchmark``."""
-    from .._cliargs import SCENARIO_OPTIONS, scenario_from_args
+    from .._cliargs import SCENARIO_OPTIONS, flr_type_from_args, scenario_from_args
     from ..cli import strict_json
     from ..simulate import SimConfig
 
+    kind, fou = flr_type_from_args(args)
+    it2 = fou if kind == "it2" else None
     given = any(getattr(args, o.lstrip("-").replace("-", "_")) is not None for o in SCENARIO_OPTIONS)
     extra = scenario_from_args(args, SimConfig()) if given else None
     if args.scheduler is None:
-        results, opts = _run_cli(args, extra, None)
+        results, opts = _run_cli(args, extra, None, it2)
     else:
         from ..execution import Executor, parse_scheduler
 
         with Executor(parse_scheduler(args.scheduler)) as executor:  # one cluster for every batch
-            results, opts = _run_cli(args, extra, executor)
+            results, opts = _run_cli(args, extra, executor, it2)
     if args.json:
         print(strict_json(results))
     else:

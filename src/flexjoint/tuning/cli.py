@@ -151,12 +151,16 @@ def _check_output_paths(args: argparse.Namespace) -> None:
 def _base_space(args: argparse.Namespace, controller: str) -> Any:
     """The default space, with the interval type-2 footprint for ``--flr-type it2`` (docs/type2.md)."""
     from .._cliargs import flr_type_from_args
+    from ..controllers import USES_FLR
     from .space import default_space, with_footprint
 
     kind, fou = flr_type_from_args(args)
     space = default_space(controller)
     if kind != "it2":
         return space
+    if not any(USES_FLR.get(controller, (False, False))):
+        raise ConfigError(f"--flr-type it2 needs a fuzzy controller (fuzzy-fuzzy, fuzzy-pd, pd-fuzzy), "
+                          f"not {controller!r}")
     names = fou["type_reduction"] or ("km",)
     if len(names) > 1:
         raise ConfigError("--type-reduction takes one of km, nt here")

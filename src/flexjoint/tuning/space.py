@@ -62,6 +62,7 @@ from ..controllers import (
     CASCADE,
     CASCADE_PARAMS,
     FOU_SHARED,
+    FOU_TYPE1,
     GAIN_FIELDS,
     USES_FLR,
     ControllerSpec,
@@ -390,10 +391,14 @@ class SearchSpace:
     def gains_array(self, params_list: Sequence[Mapping[str, float]]) -> NDArray[np.float64]:
         """Packed kernel parameters, shape ``(B, P)`` in :attr:`parameter_names` order, unused slots 0.
 
-        ``P = 14`` (:data:`GAIN_FIELDS`) for the paper's controllers.
+        ``P = 14`` (:data:`GAIN_FIELDS`) for the paper's controllers, 24 (:data:`CASCADE_PARAMS`)
+        for an interval type-2 space.
         """
         order = self.parameter_names
         out = np.zeros((len(params_list), len(order)), dtype=np.float64)
+        if self.is_it2:  # footprint columns of an unused regulator: the type-1 values
+            for n, v in FOU_TYPE1.items():
+                out[:, order.index(n)] = v
         index = {n: i for i, n in enumerate(order)}
         for b, params in enumerate(params_list):
             for n, v in self.full(params).items():
