@@ -200,7 +200,8 @@ def test_mixed_batches_equal_separate_runs():
     g = np.stack([km.to_params(), t1.to_params().tolist() + list(FOU_TYPE1.values())])
     by_name = simulate_batch("fuzzy-fuzzy", g, disturbance="uniform", seeds=[2, 1], parallel=False)
     assert by_name.cost.tolist() == [mixed.cost[1], mixed.cost[0]]
-    assert by_name.episode(0).controller == km  # unpacked back to the IT2 spec
+    back = by_name.episode(0).controller  # unpacked back to the IT2 spec (the fields fuzzy-fuzzy uses)
+    assert back.flat() == {k: v for k, v in km.flat().items() if k not in ("kp", "kd")}
     with pytest.raises(ParameterError, match="14 or 24"):
         simulate_batch("fuzzy-fuzzy", np.zeros((1, 20)))
 
@@ -375,12 +376,12 @@ def test_it2_space(tmp_path):
     assert s2.bounds["flr1_blur"] == (0.1, 0.2) and "flr2_height" not in s2.bounds
     assert s2.spec({n: lo for n, (lo, _) in s2.bounds.items()}).flr2.fou.height_de == 0.6
     with pytest.raises(ConfigError, match="not tuned"):
-        SearchSpace("pd-fuzzy", {**base.bounds, "flr2_it2": (0, 2)})
+        SearchSpace("fuzzy-fuzzy", {**base.bounds, "flr1_it2": (0, 2), "flr1_blur": (0, 0.5),
+                                    "flr1_height": (0.5, 1)}, base.fixed)
     with pytest.raises(ParameterError, match="upper bound of flr1_blur"):
         with_footprint(base, bounds={"flr1_blur": (0.0, 1.0)})
     with pytest.raises(ConfigError, match="fuzzy controller"):
-        with_footprint(flr_space("fuzzy-fuzzy", paper_preset("pd-pd")).__class__("pd-pd", {"kp1": (0, 1)},
-                                                                                  {"kd1": 1, "kp2": 1, "kd2": 1}))
+        with_footprint(SearchSpace("pd-pd", {"kp1": (0, 1)}, {"kd1": 1, "kp2": 1, "kd2": 1}))
 
 
 def test_it2_stability_check_and_safe_tuner_columns():
