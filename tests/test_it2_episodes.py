@@ -405,3 +405,49 @@ def test_it2_stability_check_and_safe_tuner_columns():
     expected = spectral_radius_batch("fuzzy-fuzzy", space.gains_array([space.from_vector(x[0])]),
                                      method=("euler", "zoh")) < 1
     assert tuner.certify(x).tolist() == expected.tolist()
+
+
+def test_tune_cli_it2_default_tuner_and_resume(tmp_path, capsys):
+    argv = ["tune", "--controller", "pd-fuzzy", "--flr-type", "it2", "--type-reduction", "nt", "--fou-blur", "0.3",
+            "--fix-gains", "paper", "--study", str(tmp_path / "s.sqlite"), "--budget", "6", "--no-progress", "--json",
+            "--gains-out", str(tmp_path / "g.toml")]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    fou = first["gains"]["flr2"]["fou"]
+    assert fou["type_reduction"] == "nt" and fou["blur"] == [0.3, 0.3] and 0.4 <= fou["height"][0] <= 1.0
+    assert first["best_params"]["flr2_it2"] == 2.0 and first["episodes"] == 6
+    spec = load_gains(tmp_path / "g.toml", "pd-fuzzy")
+    assert spec.label == "pd-fuzzy/it2-nt"
+    assert main(argv) == 0  # resumed: nothing new runs, the same recommendation
+    again = json.loads(capsys.readouterr().out)
+    assert again["best_params"] == first["best_params"] and again["episodes"] == 6
+    # the study stores the space: the type-1 command on the same file is refused, not mixed
+    assert main(["tune", "--controller", "pd-fuzzy", "--fix-gains", "paper", "--study", str(tmp_path / "s.sqlite"),
+                 "--budget", "6", "--no-progress"]) == 2
+    assert "space" in capsys.readouterr().err
+
+
+def test_paper_protocol_with_it2_regulators():
+    from flexjoint.tuning import tune_paper_protocol
+
+    res = tune_paper_protocol("random", seed=3, budget=4, parallel=False, type_reduction="km")
+    ff = res.specs["fuzzy-fuzzy"]
+    assert ff.label == "fuzzy-fuzzy/it2-km" and res.specs["pd-pd"].label == "pd-pd"
+    assert res.specs["pd-fuzzy"].label == "pd-fuzzy/it2-km"
+    stage1 = res.specs["pd-pd"]
+    assert (ff.kp1, ff.kd1, ff.kp2, ff.kd2) == (stage1.kp1, stage1.kd1, stage1.kp2, stage1.kd2)
+
+
+def test_benchmark_it2_rows():
+    from flexjoint.benchmark import BenchmarkOptions, it2_entries
+    from flexjoint.benchmark.runner import _select_entries
+
+    rows = it2_entries(("km", "nt"), height=0.8)
+    assert [e.name for e in rows][:3] == ["fuzzy-fuzzy/it2-km", "fuzzy-pd/it2-km", "pd-fuzzy/it2-km"]
+    assert all(e.published().label == e.name for e in rows)
+    assert rows[0].published().flr1.fou == Footprint(0.25, 0.25, 0.8, 0.8, "km")
+    space = rows[5].tuning.space({"pd-pd": paper_preset("pd-pd")})
+    assert space.fixed["flr2_it2"] == 2.0 and space.fixed["flr2_height"] == 0.8 and "flr2_blur" in space.bounds
+    names = [e.name for e in _select_entries(BenchmarkOptions(it2={"type_reduction": ("nt",)}))[0]]
+    assert "pd-fuzzy/it2-nt" in names and "fuzzy-fuzzy/it2-km" not in names
+    assert not any("it2" in n for n in (e.name for e in _select_entries(BenchmarkOptions())[0]))

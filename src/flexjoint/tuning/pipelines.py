@@ -42,7 +42,7 @@ from typing import Any
 from ..controllers import ControllerSpec
 from ..disturbances import Disturbance
 from ..errors import ConfigError, StudyError
-from .space import SearchSpace, default_space, flr_space
+from .space import SearchSpace, default_space, flr_space, with_footprint
 from .study import StudyResult, run_study
 from .tuners import DEFAULT_TUNER
 
@@ -387,6 +387,7 @@ def tune_protocols(
     tuner_options: Mapping[str, Any] | None = None,
     stage2_budget: int | None = None,
     elsewhere: str = "another study_dir",
+    type_reduction: str | None = None,
 ) -> dict[str, ProtocolResult]:
     """:func:`tune_paper_protocol` for several tuners at once, in one pool of workers.
 
@@ -404,6 +405,7 @@ def tune_protocols(
     workers : int, optional
         Worker processes (default :func:`default_workers`).
     seed, budget, disturbance, progress, parallel, repeats, noise, tuner_options, stage2_budget, elsewhere
+    type_reduction
         As for :func:`tune_paper_protocol`, shared by every protocol.
 
     Returns
@@ -448,6 +450,7 @@ def tune_protocols(
             "disturbance": dist.to_dict(), "repeats": repeats, "noise": noise,
             "tuner_options": dict(tuner_options or {}),
             "study_dir": None if directory is None else str(directory),
+            **({} if type_reduction is None else {"type_reduction": type_reduction}),
         }
         protocols.append(_Protocol(tuner, i, directory, kwargs, settings, progress))
 
@@ -467,8 +470,17 @@ def tune_protocols(
         if gains is None:
             proto.error = "stage 1 found no gains that do not diverge; raise the budget or change the seed"
             return []
-        return [proto.job(n, flr_space(STUDY_CONTROLLERS[n], gains), stage2_budget or budget)
+        return [proto.job(n, fuzzy_space(STUDY_CONTROLLERS[n], gains), stage2_budget or budget)
                 for n in ("stage2", "fuzzy-pd", "pd-fuzzy")]
+
+    def fuzzy_space(controller: str, gains: Any) -> SearchSpace:
+        space = flr_space(controller, gains)
+        return space if type_reduction is None else with_footprint(space, type_reduction)
+
+    if type_reduction is not None:
+        from ..fuzzy_it2 import check_type_reduction
+
+        check_type_reduction("type_reduction", type_reduction)
 
     initial = [job for proto in protocols
                for job in (proto.job("stage1", default_space("pd-pd"), budget),
@@ -496,6 +508,7 @@ def tune_paper_protocol(
     stage2_budget: int | None = None,
     elsewhere: str = "another study_dir",
     workers: int | None = None,
+    type_reduction: str | None = None,
 ) -> ProtocolResult:
     """Run stage 1 → stage 2 and the ablations (see the module table).
 
@@ -525,6 +538,10 @@ def tune_paper_protocol(
     workers : int, optional
         Worker processes with ``parallel`` (default :func:`default_workers`);
         :func:`tune_protocols` runs several protocols in one pool.
+    type_reduction : {"km", "nt"}, optional
+        Interval type-2 regulators (docs/type2.md): stage 2 and the ablations tune the FLR
+        bounds together with the footprint (:func:`~flexjoint.tuning.space.with_footprint`);
+        ``None`` (default): type-1.
 
     Returns
     -------
@@ -540,5 +557,6 @@ def tune_paper_protocol(
         None if study_dir is None else {tuner: study_dir},
         progress=progress, parallel=parallel, workers=workers, repeats=repeats, noise=noise,
         tuner_options=tuner_options, stage2_budget=stage2_budget, elsewhere=elsewhere,
+        type_reduction=type_reduction,
     )
     return results[tuner]
