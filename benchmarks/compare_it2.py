@@ -22,7 +22,7 @@ Writes ``compare_it2.json``, ``compare_it2.csv`` and ``compare_it2.md`` into ``-
 (default ``benchmarks/results``); the studies are kept in ``--output/compare_it2_studies``,
 so a rerun resumes them. Run from the repository root::
 
-    PYTHONPATH=src python benchmarks/compare_it2.py                 # 5 seeds × budget 100 (a few minutes)
+    PYTHONPATH=src python benchmarks/compare_it2.py                 # 8 seeds × budget 150 (a few minutes)
     PYTHONPATH=src python benchmarks/compare_it2.py --seeds 3 --budget 60 --episodes 200   # ~1 min
 """
 
@@ -69,9 +69,9 @@ def tune_one(job: tuple[str, int, int, str]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=5, help="tuning seeds per regulator type")
-    ap.add_argument("--budget", type=int, default=100, help="episodes per study (the same for every type)")
-    ap.add_argument("--episodes", type=int, default=500, help="evaluation episodes per random scenario")
+    ap.add_argument("--seeds", type=int, default=8, help="tuning seeds per regulator type")
+    ap.add_argument("--budget", type=int, default=150, help="episodes per study (the same for every type; 150: the paper's stage budget)")
+    ap.add_argument("--episodes", type=int, default=1000, help="evaluation episodes per random scenario")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="study processes")
     ap.add_argument("--output", default="benchmarks/results", help="output directory")
     args = ap.parse_args(argv)
