@@ -70,7 +70,8 @@ def tune_one(job: tuple[str, int, int, str]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=8, help="tuning seeds per regulator type")
-    ap.add_argument("--budget", type=int, default=150, help="episodes per study (the same for every type; 150: the paper's stage budget)")
+    ap.add_argument("--budget", type=int, default=150,
+                    help="episodes per study (the same for every type; 150: the paper's stage budget)")
     ap.add_argument("--episodes", type=int, default=1000, help="evaluation episodes per random scenario")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="study processes")
     ap.add_argument("--output", default="benchmarks/results", help="output directory")

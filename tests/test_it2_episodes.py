@@ -451,3 +451,18 @@ def test_benchmark_it2_rows():
     names = [e.name for e in _select_entries(BenchmarkOptions(it2={"type_reduction": ("nt",)}))[0]]
     assert "pd-fuzzy/it2-nt" in names and "fuzzy-fuzzy/it2-km" not in names
     assert not any("it2" in n for n in (e.name for e in _select_entries(BenchmarkOptions())[0]))
+
+
+def test_analysis_of_an_it2_controller():
+    from flexjoint.analysis import linearize, spectral_radius_batch
+    from flexjoint.analysis.linear import zero_error_adjustments
+
+    dom = {"e_domain": (-2.0, 3.0), "de_domain": (-5.0, 4.0)}
+    it2 = paper_preset("fuzzy-fuzzy").with_footprint(Footprint.of(0.4, 0.5, "nt"))
+    lin = linearize(it2, **dom)
+    assert lin.adjustments != zero_error_adjustments(paper_preset("fuzzy-fuzzy"), **dom)
+    assert max(lin.fd_error.values()) < 1e-4  # the exact Jacobian agrees with the compiled IT2 law
+    rho = spectral_radius_batch("fuzzy-fuzzy", it2.to_params(), method="euler", **dom)[0]
+    from flexjoint.analysis.linear import discretize
+
+    assert discretize(lin, "euler").spectral_radius == pytest.approx(rho, rel=1e-9)

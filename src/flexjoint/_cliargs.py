@@ -346,10 +346,10 @@ def add_flr_type_arguments(p: argparse.ArgumentParser, *, command: str) -> None:
     p.add_argument("--fou-height", type=float, default=None, metavar="H",
                    help=f"it2: height h in (0, 1] of the lower memberships ({height})")
     tr_meta = "km|nt|km,nt" if command == "benchmark" else "km|nt"
+    tr_default = f"the gains file's, else {DEFAULT_TYPE_REDUCTION}" if command == "simulate" else DEFAULT_TYPE_REDUCTION
     p.add_argument("--type-reduction", default=None, metavar=tr_meta,
                    help=f"it2: Karnik–Mendel (km) or Nie–Tan (nt) type reduction"
-                        f"{'; km,nt gives rows of both' if command == 'benchmark' else ''} "
-                        f"(default: {DEFAULT_TYPE_REDUCTION})")
+                        f"{'; km,nt gives rows of both' if command == 'benchmark' else ''} (default: {tr_default})")
 
 
 def flr_type_from_args(args: argparse.Namespace) -> tuple[str | None, dict[str, Any]]:

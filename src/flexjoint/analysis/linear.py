@@ -117,16 +117,25 @@ def zero_error_adjustments(
     """FLR outputs ``(Δkp1, Δkd1, Δkp2, Δkd2)`` at zero error (the equilibrium).
 
     Evaluated with the compiled :func:`flexjoint.fuzzy.flr_scalar` at
-    ``e = de = 0``. With the symmetric default domains zero is the ZE peak and
+    ``e = de = 0`` (:func:`flexjoint.fuzzy_it2.flr_it2_scalar` for an interval type-2
+    regulator). With the symmetric default domains zero is the ZE peak and
     each output is its ZE singleton ``(l + u) / 2``. Regulators the controller
     does not use contribute 0.
     """
+    from ..fuzzy_it2 import flr_it2_scalar
+
     spec = _spec(spec)
     dom = _domains(e_domain, de_domain)
     use1, use2 = USES_FLR[spec.name]
     out = [0.0, 0.0, 0.0, 0.0]
     for use, bounds, at in ((use1, spec.flr1, 0), (use2, spec.flr2, 2)):
-        if use and bounds is not None:
+        if use and bounds is not None and bounds.fou is not None:
+            f = bounds.fou
+            dkp, dkd = flr_it2_scalar(0.0, 0.0, dom[0], dom[1], dom[2], dom[3],
+                                      bounds.kp[0], bounds.kp[1], bounds.kd[0], bounds.kd[1],
+                                      f.blur_e, f.blur_de, f.height_e, f.height_de, f.method)
+            out[at], out[at + 1] = float(dkp), float(dkd)
+        elif use and bounds is not None:
             dkp, dkd = flr_scalar(0.0, 0.0, dom[0], dom[1], dom[2], dom[3],
                                   bounds.kp[0], bounds.kp[1], bounds.kd[0], bounds.kd[1])
             out[at], out[at + 1] = float(dkp), float(dkd)
@@ -505,7 +514,7 @@ def equilibrium(
     r = as_real("set_point", set_point)
     pa = p.to_array()
     dom = _domains(e_domain, de_domain)
-    g = spec.to_array()
+    g = spec.to_params()  # with the footprints of interval type-2 regulators
     if spec.name == "single-pd":
         kp = float(spec.kp)  # type: ignore[arg-type]
         if kp <= 0:
@@ -786,7 +795,7 @@ def finite_difference_jacobians(
     """
     pa = plant.to_array()
     dom = _domains(e_domain, de_domain)
-    g = spec.to_array()
+    g = spec.to_params()  # with the footprints of interval type-2 regulators
     a = np.empty((4, 4))
     k = np.empty(4)
     def rhs(xv: NDArray[np.float64], uv: float) -> NDArray[np.float64]:
