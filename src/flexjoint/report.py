@@ -386,9 +386,12 @@ def _it2_ablation(add: Any, r: dict[str, Any]) -> None:
     if finite:
         better = [k for k, v in finite.items() if pub[k.split("/")[0]]["cost_step_uniform_mean"] is not None
                   and v < pub[k.split("/")[0]]["cost_step_uniform_mean"]]
+        gaps = [abs(v - pub[k.split("/")[0]]["cost_step_uniform_mean"]) / pub[k.split("/")[0]]["cost_step_uniform_mean"]
+                for k, v in finite.items() if pub[k.split("/")[0]]["cost_step_uniform_mean"]]
         add(f"With untuned footprints, {len(better)} of the {len(finite)} IT2 rows have a lower mean cost under "
-            "disturbance than their type-1 row. `benchmarks/compare_it2.py` compares type-1 and IT2 each tuned "
-            "with the same tuner and budget (docs/type2.md).\n")
+            f"disturbance than their type-1 row, all within {100 * max(gaps, default=0.0):.1f} % of it. "
+            "`benchmarks/compare_it2.py` compares type-1 and IT2 each tuned with the same tuner and budget "
+            "(docs/type2.md).\n")
 
 
 def single_pd_words(info: dict[str, Any]) -> str:
