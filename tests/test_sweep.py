@@ -222,8 +222,10 @@ def test_options_mirror_simulate() -> None:
     sim = {a.dest: a for a in sub.choices["simulate"]._actions}
     swp = {a.dest: a for a in sub.choices["sweep"]._actions}
     for dest, action in sim.items():
-        # --targets: n-link arms, which sweeps do not run; --randomize: the sweep's own (a percentage)
-        if dest in ("help", "output", "json", "targets", "randomize"):
+        # --targets: n-link arms, which sweeps do not run; --randomize: the sweep's own (a percentage);
+        # the interval type-2 options: sweeps vary the GAIN_FIELDS of type-1 regulators (docs/type2.md)
+        if dest in ("help", "output", "json", "targets", "randomize", "flr_type", "fou_blur", "fou_height",
+                    "type_reduction"):
             continue
         assert dest in swp, dest
         assert swp[dest].default == action.default, dest
