@@ -31,7 +31,7 @@ def run_json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
 
 def test_simulate_json_keeps_its_keys_and_adds_the_scenario(capsys):
     plain = run_json(capsys, ["simulate", "--controller", "pd-pd", "--json"])
-    assert set(plain) == SIMULATE_KEYS | {"scenario"}
+    assert set(plain) == SIMULATE_KEYS | {"scenario", "flr_type", "footprint"}
     assert plain["scenario"] == Scenario.preset("nominal").to_dict()
     argv = ["simulate", "--controller", "fuzzy-fuzzy", "--torque-limit", "60", "--sensor-noise", "0.001", "0.01",
             "0.001", "0.01", "--quantization", "0.001", "--delay", "0", "--seed", "3", "--json"]
