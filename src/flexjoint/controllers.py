@@ -703,10 +703,10 @@ CASCADE_SIGNALS: tuple[str, ...] = ("x3d", "dkp1", "dkd1", "dkp2", "dkd2")
 # source of the regulator and of the law.
 _flr_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(
     rebind(flr_scalar.py_func, "_flr_inline"))
-_flr_it2_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(
-    rebind(flr_it2_scalar.py_func, "_flr_it2_inline", flr_scalar=_flr_inline))
+# The interval type-2 regulator is called, not inlined: it runs only for IT2 rows, and inlining
+# its Karnik-Mendel search into every specialization of the loop multiplied the compile time.
 _control_law_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(
-    rebind(control_law.py_func, "_control_law_inline", flr_scalar=_flr_inline, flr_it2_scalar=_flr_it2_inline))
+    rebind(control_law.py_func, "_control_law_inline", flr_scalar=_flr_inline, flr_it2_scalar=flr_it2_scalar))
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
