@@ -61,12 +61,13 @@ JOBS: list[tuple[str, Callable[[], object]]] = [
 
 
 def main(argv: list[str]) -> int:
+    """Run jobs ``K, K + N, …`` (``argv = [K, N]``; all jobs without arguments)."""
     k, n = (int(argv[0]), int(argv[1])) if len(argv) == 2 else (0, 1)
     for name, job in JOBS[k::n]:
         t0 = time.perf_counter()
         try:
             job()
-        except Exception as exc:  # noqa: BLE001 - warming is best effort; the tests report real failures
+        except Exception as exc:  # warming is best effort; the tests report real failures
             print(f"warm {name}: skipped ({type(exc).__name__}: {exc})", flush=True)
             continue
         print(f"warm {name}: {time.perf_counter() - t0:.1f} s", flush=True)
